@@ -154,19 +154,60 @@ class _FastStage:
         nominal = ilm_future(last, goals, t_go)  # (R, max T_g, 2)
         n_fwd = np.minimum(t_go, length)
         m = int(n_fwd.max())
-        h_f, _ = self._run(self.fwd, nominal[:, :m], n_fwd, state)
-        # backward direction over the nominal future only, fed reversed
+        # Both directions run unpacked on right-padded rows: a step's output depends only on
+        # the steps before it, so the padding after a row's end never reaches a kept output
+        # (packing costs ~2x per FLOP on CPU). Forward: from the history state over the
+        # first n_fwd nominal steps.
+        h_f, _ = self.fwd(self._tensor(nominal[:, :m]), state)
+        # Backward: over the nominal future only, fed reversed within each row's T_g, in
+        # buckets of similar T_g so that little padding is computed.
         j = np.arange(nominal.shape[1])
         rev_idx = np.clip(t_go[:, None] - 1 - j[None, :], 0, None)
         rev = np.take_along_axis(nominal, rev_idx[..., None], axis=1)
-        h_b_rev, _ = self._run(self.bwd, rev, t_go)
-        back_idx = torch.from_numpy(np.clip(t_go[:, None] - 1 - j[None, :m], 0, None))
-        back_idx = back_idx.to(self.device)[..., None].expand(-1, -1, h0.shape[-1])
-        h_b = torch.gather(h_b_rev, 1, back_idx)
-        off = (torch.cat([h_f[:, :m], h_b], dim=-1) @ self.out_w + self.out_b).double()
+        back_idx = np.clip(t_go[:, None] - 1 - j[None, :m], 0, None)
+        h_b = torch.empty_like(h_f)
+        for rows, n in length_buckets(t_go):
+            out_b, _ = self.bwd(self._tensor(rev[rows, :n]))
+            idx = torch.from_numpy(back_idx[rows]).to(self.device)
+            h_b[torch.from_numpy(rows).to(self.device)] = torch.gather(
+                out_b, 1, idx[..., None].expand(-1, -1, out_b.shape[-1])
+            )
+        off = (torch.cat([h_f, h_b], dim=-1) @ self.out_w + self.out_b).double()
         warped = nominal[:, :m] + off.cpu().numpy()
         hold = np.minimum(np.arange(length)[None, :], n_fwd[:, None] - 1)
         return np.take_along_axis(warped, hold[..., None], axis=1)
+
+
+#: bucket cost model: one LSTM step of a bucket costs ``STEP_COST`` rows' worth of work
+STEP_COST: float = 4.0
+
+
+def length_buckets(lengths: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """Group rows into buckets of similar length for unpacked (padded) LSTM runs.
+
+    Minimises ``sum over buckets of max_len * (rows + STEP_COST)`` (padded row-steps plus a
+    per-step cost) by dynamic programming over the distinct lengths, longest first.
+
+    Returns:
+        ``(row indices, bucket length)`` pairs covering every row once.
+    """
+    lengths = np.asarray(lengths, np.int64)
+    uniq, inv = np.unique(lengths, return_inverse=True)
+    uniq, counts = uniq[::-1], np.bincount(inv.reshape(-1), minlength=len(uniq))[::-1]
+    cum = np.concatenate([[0], np.cumsum(counts)]).astype(np.float64)
+    u = len(uniq)
+    best = np.zeros(u + 1)
+    start = np.zeros(u + 1, np.int64)
+    for k in range(1, u + 1):  # bucket = distinct lengths i..k-1, its max uniq[i]
+        cost = best[:k] + uniq[:k] * (cum[k] - cum[:k] + STEP_COST)
+        start[k] = int(np.argmin(cost))
+        best[k] = cost[start[k]]
+    out, k = [], u
+    while k > 0:
+        i = start[k]
+        out.append((np.flatnonzero((lengths <= uniq[i]) & (lengths >= uniq[k - 1])), int(uniq[i])))
+        k = i
+    return out
 
 
 class WLSTMModel:

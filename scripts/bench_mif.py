@@ -160,6 +160,9 @@ def main() -> None:
     ap.add_argument("--wlstm-weights", default=None, help="dir with wlstm_{0,25,50,75}.pt")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--taus", default="1,10", help="tau values of the accuracy comparison")
+    ap.add_argument("--accuracy-variants", default="340/340,10/10,10/3,10/1",
+                    help="goal_slots/filter_goal_slots pairs of the accuracy comparison")
+    ap.add_argument("--skip-speed", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     notes: list[str] = []
@@ -171,14 +174,17 @@ def main() -> None:
         if kind == "wlstm" and hasattr(model, "cache_key"):
             doc["wlstm_weights"] = model.cache_key()
         variants = [tuple(int(x) for x in v.split("/")) for v in args.variants.split(",")]
-        for n in (1, 10):
+        for n in () if args.skip_speed else (1, 10):
             for v in variants:
                 r = time_filter(model, kind, long, n, args.repeats, slots=v)
                 print(json.dumps(r), flush=True)
                 doc["speed"].append(r)
         if not args.skip_accuracy:
             for tau in args.taus.split(","):
-                rows = accuracy(model, kind, sp.val[: args.tracks], args.seeds, tau=float(tau))
+                acc_v = tuple(tuple(int(x) for x in v.split("/"))
+                              for v in args.accuracy_variants.split(","))
+                rows = accuracy(model, kind, sp.val[: args.tracks], args.seeds, acc_v,
+                                tau=float(tau))
                 doc["accuracy"] += rows
     doc["ru_maxrss_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     doc["loadavg"] = os.getloadavg()
@@ -189,7 +195,7 @@ def main() -> None:
     (out / "bench_mif.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
     from crowdnav_mif.cli.common import markdown_table
 
-    md = "## Speed\n\n" + markdown_table(doc["speed"], ".2f")
+    md = "## Speed\n\n" + (markdown_table(doc["speed"], ".2f") if doc["speed"] else "(skipped)")
     if doc["accuracy"]:
         md += "\n\n## Plain (340/340 slots) vs deduplicated, val split, mean ± sd over seeds\n\n"
         md += markdown_table(doc["accuracy_summary"])

@@ -151,3 +151,21 @@ def test_prefix_cache_for_growing_histories_is_exact():
         fast = model.predict_future(obs, goals, tgo, 20)
         ref = model.predict_future_reference(obs, goals, tgo, 20)
         assert np.abs(fast - ref).max() < 1e-4, n
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_length_buckets_cover_every_row_once_and_fit_it(seed):
+    from crowdnav_mif.predictors.wlstm import length_buckets
+
+    lengths = np.random.default_rng(seed).integers(1, 300, 200)
+    lengths[:20] = 7  # repeated lengths
+    buckets = length_buckets(lengths)
+    rows = np.concatenate([r for r, _ in buckets])
+    assert np.array_equal(np.sort(rows), np.arange(len(lengths)))
+    for r, n in buckets:
+        assert lengths[r].max() == n  # the bucket runs exactly as long as its longest row
+    padded = sum(len(r) * n for r, n in buckets)
+    assert padded < 1.5 * lengths.sum()  # little padding...
+    assert len(buckets) < 20  # ...with few calls
+    (one_rows, one_len), = length_buckets(np.array([5]))
+    assert one_rows.tolist() == [0] and one_len == 5

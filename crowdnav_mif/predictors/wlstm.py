@@ -22,8 +22,11 @@ needed, so :meth:`WLSTMModel.predict_future`:
    map).
 
 This is the same function as the plain packed bidirectional forward over
-``[x_{1:t} || x~_{t+1:t+T_g}]`` (up to float32 rounding, tested), with one packed forward per
-direction and stage per call. :meth:`WLSTMModel.predict_future_reference` is the plain one.
+``[x_{1:t} || x~_{t+1:t+T_g}]`` (up to float32 rounding, tested). Per call and stage: one
+packed forward over the new history points, one forward over the nominal steps and one
+backward run per length bucket (:func:`length_buckets`), the last two unpacked on right-padded
+rows (padding after a row's end never reaches a kept output).
+:meth:`WLSTMModel.predict_future_reference` is the plain one.
 """
 
 from __future__ import annotations

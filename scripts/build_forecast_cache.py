@@ -24,7 +24,7 @@ from typing import Any
 
 
 def build_day(env_id: str, env_config: dict[str, Any], day: str) -> dict[str, Any]:
-    """Build (or find) one day's forecast cache; returns timing and size."""
+    """Build (or find) one day's forecast cache; returns its build seconds (0 when cached)."""
     import gymnasium as gym
     import torch
 

@@ -85,7 +85,8 @@ class _FastStage:
                 lstm.weight_hh_l0.copy_(src.weight_hh_l0)
                 lstm.bias_hh_l0.copy_(src.bias_hh_l0)
             lstm.to(net.centre.device).eval()
-        self.out_w = (net.out.weight.detach() * self.scale).T.contiguous()  # (2H, 2)
+        out_w = (net.out.weight.detach() * self.scale).T  # (2H, 2)
+        self.out_w_f, self.out_w_b = out_w[:h].contiguous(), out_w[h:].contiguous()
         self.out_b = net.out.bias.detach() * self.scale
         self.device = net.centre.device
         #: forward-direction states after whole histories, keyed by the history's bytes
@@ -154,29 +155,38 @@ class _FastStage:
         sel = torch.from_numpy(hinv).to(self.device)
         state = (h0[:, sel].contiguous(), c0[:, sel].contiguous())
         last = np.stack([h[-1] for h in hists])[hinv]
-        nominal = ilm_future(last, goals, t_go)  # (R, max T_g, 2)
         n_fwd = np.minimum(t_go, length)
         m = int(n_fwd.max())
+        nominal = ilm_future(last, goals, t_go, max_steps=m)  # (R, m, 2) [m]
+        # The ILM nominal is linear in its end points, so the normalised nominal of any step
+        # is z_last + frac * (z_goal - z_last), frac = min(k / T_g, 1) at future step k.
+        z_last = self._tensor(last)[:, None, :]
+        z_dir = self._tensor(goals)[:, None, :] - z_last
+        t_f32 = torch.from_numpy(t_go.astype(np.float32)).to(self.device)[:, None]
         # Both directions run unpacked on right-padded rows: a step's output depends only on
         # the steps before it, so the padding after a row's end never reaches a kept output
         # (packing costs ~2x per FLOP on CPU). Forward: from the history state over the
         # first n_fwd nominal steps.
-        h_f, _ = self.fwd(self._tensor(nominal[:, :m]), state)
-        # Backward: over the nominal future only, fed reversed within each row's T_g, in
-        # buckets of similar T_g so that little padding is computed.
-        j = np.arange(nominal.shape[1])
-        rev_idx = np.clip(t_go[:, None] - 1 - j[None, :], 0, None)
-        rev = np.take_along_axis(nominal, rev_idx[..., None], axis=1)
-        back_idx = np.clip(t_go[:, None] - 1 - j[None, :m], 0, None)
-        h_b = torch.empty_like(h_f)
+        k = torch.arange(1, m + 1, dtype=torch.float32, device=self.device)[None, :]
+        x_f = z_last + torch.clamp(k / t_f32, max=1.0)[..., None] * z_dir
+        h_f, _ = self.fwd(x_f, state)
+        # Project each direction's states to its share of the 2-d offset before gathering
+        # (the output layer is linear: gamma(h->, h<-) = W-> h-> + W<- h<- + b).
+        off = h_f @ self.out_w_f + self.out_b  # (R, m, 2)
+        # Backward: over the nominal future only, fed reversed within each row's T_g (input i
+        # is future step T_g - i), in buckets of similar T_g so that little padding is
+        # computed; future step j + 1 is the backward output at index T_g - 1 - j.
+        back_idx = np.clip(t_go[:, None] - 1 - np.arange(m)[None, :], 0, None)
         for rows, n in length_buckets(t_go):
-            out_b, _ = self.bwd(self._tensor(rev[rows, :n]))
-            idx = torch.from_numpy(back_idx[rows]).to(self.device)
-            h_b[torch.from_numpy(rows).to(self.device)] = torch.gather(
-                out_b, 1, idx[..., None].expand(-1, -1, out_b.shape[-1])
-            )
-        off = (torch.cat([h_f, h_b], dim=-1) @ self.out_w + self.out_b).double()
-        warped = nominal[:, :m] + off.cpu().numpy()
+            r_idx = torch.from_numpy(rows).to(self.device)
+            i = torch.arange(n, dtype=torch.float32, device=self.device)[None, :]
+            t_b = t_f32[r_idx]
+            frac = torch.clamp((t_b - i) / t_b, min=0.0)[..., None]
+            out_b, _ = self.bwd(z_last[r_idx] + frac * z_dir[r_idx])
+            flat = back_idx[rows] + n * np.arange(len(rows))[:, None]  # into (R_b * n, H)
+            h_b = out_b.reshape(-1, out_b.shape[-1])[torch.from_numpy(flat.reshape(-1))]
+            off[r_idx] += (h_b @ self.out_w_b).reshape(len(rows), m, 2)
+        warped = nominal + off.double().cpu().numpy()
         hold = np.minimum(np.arange(length)[None, :], n_fwd[:, None] - 1)
         return np.take_along_axis(warped, hold[..., None], axis=1)
 
@@ -197,14 +207,14 @@ def length_buckets(lengths: np.ndarray) -> list[tuple[np.ndarray, int]]:
     lengths = np.asarray(lengths, np.int64)
     uniq, inv = np.unique(lengths, return_inverse=True)
     uniq, counts = uniq[::-1], np.bincount(inv.reshape(-1), minlength=len(uniq))[::-1]
-    cum = np.concatenate([[0], np.cumsum(counts)]).astype(np.float64)
-    u = len(uniq)
-    best = np.zeros(u + 1)
-    start = np.zeros(u + 1, np.int64)
-    for k in range(1, u + 1):  # bucket = distinct lengths i..k-1, its max uniq[i]
-        cost = best[:k] + uniq[:k] * (cum[k] - cum[:k] + STEP_COST)
-        start[k] = int(np.argmin(cost))
-        best[k] = cost[start[k]]
+    lens_l, cum = uniq.tolist(), [0, *np.cumsum(counts).tolist()]
+    u = len(lens_l)
+    best, start = [0.0] * (u + 1), [0] * (u + 1)
+    for k in range(1, u + 1):  # bucket = distinct lengths i..k-1, its max lens_l[i]
+        ck = cum[k] + STEP_COST
+        costs = [best[i] + lens_l[i] * (ck - cum[i]) for i in range(k)]
+        start[k] = min(range(k), key=costs.__getitem__)  # first minimum, as np.argmin
+        best[k] = costs[start[k]]
     out, k = [], u
     while k > 0:
         i = start[k]

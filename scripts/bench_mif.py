@@ -3,8 +3,9 @@
 Speed: the filter state of 1 and of 10 real validation pedestrians is brought to a steady
 state (60 observed points), then one filter iteration (Algorithm 1 weight update, resampling,
 mutation: one batched motion-model call) and one 20-step forecast are timed, median over
-``--repeats``, as process CPU time (with one torch thread: the time on an idle core; the
-shared machine's load inflates wall time) and wall time; also the first iteration (all 340
+``--repeats`` taken interleaved across the variants (so the machine's drift hits all alike),
+as process CPU time (with one torch thread: the time on an idle core; the shared machine's
+load inflates wall time) and wall time; also the first iteration (all 340
 particles distinct). Peak memory: tracemalloc (Python/numpy allocations) and ru_maxrss (the
 whole process, torch included).
 
@@ -66,40 +67,58 @@ def _steady(model, kind: str, tracks, n: int, slots: tuple[int, int], t_obs: int
     return pred, ids
 
 
-def time_filter(model, kind: str, tracks, n: int, repeats: int, slots=(10, 10)) -> dict:
-    """Median time of one filter iteration and one forecast for ``n`` pedestrians."""
-    pred, ids = _steady(model, kind, tracks, n, slots)
-    tracemalloc.start()
-    tf, tp, cf, cp, rows, frows = [], [], [], [], [], []
+def time_filters(model, kind: str, tracks, n: int, repeats: int, variants) -> list[dict]:
+    """Median time of one filter iteration and one forecast for ``n`` pedestrians.
+
+    The variants are timed *interleaved* (repeat r of every variant, then repeat r + 1), so
+    that the machine's drift hits all of them alike and their ratios are paired.
+    """
+    preds = {v: _steady(model, kind, tracks, n, v) for v in variants}
+    rec: dict = {v: {"cf": [], "cp": [], "tf": [], "tp": [], "rows": [], "frows": []}
+                 for v in variants}
     for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        pred._filter(ids.tolist())
-        c1, t1 = time.process_time(), time.perf_counter()
-        pred._cache = None
-        pred.predict(20)
-        c2, t2 = time.process_time(), time.perf_counter()
-        tf.append(t1 - t0)
-        tp.append(t2 - t1)
-        cf.append(c1 - c0)
-        cp.append(c2 - c1)
-        rows.append(pred.last_filter_rows)
-        frows.append(pred.last_forecast_rows)
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    first, _ = _steady(model, kind, tracks, n, slots, t_obs=21)
-    c0 = time.process_time()
-    first.update(ids, np.stack([tr.xy[21] for tr in tracks[:n]]))  # first iteration
-    t_first = time.process_time() - c0
-    return {
-        "model": kind, "peds": n, "slots": f"{slots[0]}/{slots[1]}",
-        "filter_cpu_ms": 1e3 * statistics.median(cf),
-        "forecast20_cpu_ms": 1e3 * statistics.median(cp),
-        "filter_wall_ms": 1e3 * statistics.median(tf),
-        "forecast20_wall_ms": 1e3 * statistics.median(tp),
-        "first_iteration_cpu_ms": 1e3 * t_first, "rows_filter": statistics.median(rows),
-        "rows_forecast": statistics.median(frows), "first_rows": first.last_filter_rows,
-        "tracemalloc_peak_MiB": peak / 2**20,
-    }
+        for v, (pred, ids) in preds.items():
+            r = rec[v]
+            c0, t0 = time.process_time(), time.perf_counter()
+            pred._filter(ids.tolist())
+            c1, t1 = time.process_time(), time.perf_counter()
+            pred._cache = None
+            pred.predict(20)
+            c2, t2 = time.process_time(), time.perf_counter()
+            r["tf"].append(t1 - t0)
+            r["tp"].append(t2 - t1)
+            r["cf"].append(c1 - c0)
+            r["cp"].append(c2 - c1)
+            r["rows"].append(pred.last_filter_rows)
+            r["frows"].append(pred.last_forecast_rows)
+    out = []
+    for v, (pred, ids) in preds.items():
+        tracemalloc.start()  # peak of a few more iterations, this variant alone
+        for _ in range(3):
+            pred._filter(ids.tolist())
+            pred._cache = None
+            pred.predict(20)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        first, _ = _steady(model, kind, tracks, n, v, t_obs=21)
+        c0 = time.process_time()
+        first.update(ids, np.stack([tr.xy[21] for tr in tracks[:n]]))  # first iteration
+        t_first = time.process_time() - c0
+        r = rec[v]
+        out.append({
+            "model": kind, "peds": n, "slots": f"{v[0]}/{v[1]}",
+            "filter_cpu_ms": 1e3 * statistics.median(r["cf"]),
+            "forecast20_cpu_ms": 1e3 * statistics.median(r["cp"]),
+            "filter_wall_ms": 1e3 * statistics.median(r["tf"]),
+            "forecast20_wall_ms": 1e3 * statistics.median(r["tp"]),
+            "filter_cpu_ms_q25_q75": "{:.1f}-{:.1f}".format(
+                *(1e3 * np.percentile(r["cf"], [25, 75]))),
+            "first_iteration_cpu_ms": 1e3 * t_first,
+            "rows_filter": statistics.median(r["rows"]),
+            "rows_forecast": statistics.median(r["frows"]), "first_rows": first.last_filter_rows,
+            "tracemalloc_peak_MiB": peak / 2**20,
+        })
+    return out
 
 
 def accuracy(model, kind: str, tracks, seeds: int, variants=VARIANTS, tau=10.0) -> list[dict]:
@@ -175,8 +194,7 @@ def main() -> None:
             doc["wlstm_weights"] = model.cache_key()
         variants = [tuple(int(x) for x in v.split("/")) for v in args.variants.split(",")]
         for n in () if args.skip_speed else (1, 10):
-            for v in variants:
-                r = time_filter(model, kind, long, n, args.repeats, slots=v)
+            for r in time_filters(model, kind, long, n, args.repeats, variants):
                 print(json.dumps(r), flush=True)
                 doc["speed"].append(r)
         if not args.skip_accuracy:

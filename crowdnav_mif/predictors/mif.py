@@ -26,12 +26,14 @@ whatever ``nti`` (a top-k of a uniform belief would be an arbitrary pick).
 Speed (the MIF runs inside an RL loop): every filter iteration makes *one* motion-model
 call for all due pedestrians, and every :meth:`predict` one call for all present ones.
 Goals are drawn per (intention, slot), the slot being the particle's position modulo
-``goal_slots`` (default 10) after particles are sorted by intention: particles sharing
-intention and slot share the goal sample and hence the forecast, so rows are deduplicated.
-Each particle's goal is still uniform in its region and fresh at every call (as in the
-reference code); only the correlation between particles changes. With ``goal_slots = M``
-every particle has its own goal: the plain 340-row computation. ``scripts/bench_mif.py``
-compares the two.
+``goal_slots`` (forecasts, default 10) or ``filter_goal_slots`` (the filter's truncated
+prediction, default 3 with the WLSTM and 10 with the ILM: :data:`FILTER_GOAL_SLOTS`) after
+particles are sorted by intention: particles sharing intention and slot share the goal
+sample and hence the forecast, so rows are deduplicated. Each particle's goal is still
+uniform in its region and fresh at every call (as in the reference code); only the
+correlation between particles changes. With ``goal_slots = filter_goal_slots = M`` every
+particle has its own goal: the plain 340-row computation. ``scripts/bench_mif.py`` compares
+them (speed, and accuracy over seeds).
 
 All randomness comes from the Generator passed to :meth:`reset`.
 """
@@ -53,6 +55,13 @@ from crowdnav_mif.predictors.base import (
     uniform_belief,
 )
 from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
+
+#: default ``filter_goal_slots`` per motion-model name (others: 10). With the WLSTM, 3 goal
+#: samples per intention in the filter's truncated prediction meet the speed targets, and on
+#: the validation split IEA and mean AOE/FOE stay within seed noise of the plain 340-row
+#: computation or better (docs/mif.md, "Plain vs deduplicated accuracy"); the ILM is cheap
+#: enough for 10.
+FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 
 
 def make_motion_model(
@@ -125,13 +134,15 @@ class MIFPredictor(Predictor):
         super().__init__(**config)
         c = self.config
         self.name = f"mif-{c['motion_model']}"
-        if min(int(c[k]) for k in ("n_particles", "goal_slots", "filter_goal_slots", "t_f")) < 1:
-            raise ValueError("n_particles, goal_slots, filter_goal_slots and t_f must be >= 1")
         if not 0.0 <= float(c["p_mutation"]) <= 1.0:
             raise ValueError(f"p_mutation must be in [0, 1], got {c['p_mutation']}")
         self.motion: MotionModel = (
             motion if motion is not None else make_motion_model(c["motion_model"], c["device"])
         )
+        if c["filter_goal_slots"] is None:
+            c["filter_goal_slots"] = FILTER_GOAL_SLOTS.get(getattr(self.motion, "name", ""), 10)
+        if min(int(c[k]) for k in ("n_particles", "goal_slots", "filter_goal_slots", "t_f")) < 1:
+            raise ValueError("n_particles, goal_slots, filter_goal_slots and t_f must be >= 1")
         self._state: dict[int, ParticleState] = {}
         self._cache: tuple[tuple[int, int, bytes], Prediction] | None = None
         self._n_updates = 0
@@ -154,7 +165,9 @@ class MIFPredictor(Predictor):
             "filter_every": 2,  # [updates] between filter iterations
             "warmup": 2,  # [steps] minimum truncated history (>= 2 for a speed estimate)
             "goal_slots": 10,  # goal samples per intention in forecasts (M = plain rows)
-            "filter_goal_slots": 10,  # the same in the truncated filter prediction
+            # the same in the truncated filter prediction; None = FILTER_GOAL_SLOTS of the
+            # motion model (WLSTM 3, otherwise 10)
+            "filter_goal_slots": None,
             "max_row_steps": 400_000,  # rows x T_g per motion-model call (memory bound)
         }
 

@@ -40,6 +40,18 @@ def test_registry_presets_and_config():
         make_predictor("mif-ilm", p_mutation=2.0)
 
 
+def test_filter_goal_slots_default_follows_the_motion_model():
+    from crowdnav_mif.predictors.wlstm import WLSTMModel
+
+    assert make_predictor("mif-ilm").config["filter_goal_slots"] == 10
+    wl = WLSTMModel.untrained(seed=0, identity=True)
+    assert make_predictor("mif-wlstm", motion=wl).config["filter_goal_slots"] == 3
+    p = make_predictor("mif-wlstm", motion=wl, filter_goal_slots=10)
+    assert p.cache_key()["config"]["filter_goal_slots"] == 10
+    with pytest.raises(ValueError, match="filter_goal_slots"):
+        make_predictor("mif-ilm", filter_goal_slots=0)
+
+
 def test_log_normalise_never_nan_and_resample_in_range():
     for scale in (0.0, 1.0, 1e3, 1e9):
         w = log_normalise(-scale * np.array([0.1, 5.0, 50.0, 0.1]))

@@ -40,6 +40,10 @@ PAPER_TABLE_III: dict[str, tuple] = {
 }
 
 
+#: the paper columns of :func:`table_ii`
+PAPER_COLUMNS: tuple[str, ...] = ("paper IEA %", "paper NLL", "paper mean AOE", "paper mean FOE")
+
+
 def mif_name(model: str, tau: float, imm: bool) -> str:
     """Label of one MIF variant, e.g. ``"MIF-WLSTM tau=10 IMM"``."""
     return f"MIF-{model.upper()} tau={tau:g} {'IMM' if imm else 'noIMM'}"
@@ -69,8 +73,10 @@ def table_ii(run: FilterRun, models: Sequence[str]) -> list[dict[str, Any]]:
                 "NLL": _r(a.mean(key, "nll")),
                 "min AOE": _r(a.mean(key, "min_aoe")), "min FOE": _r(a.mean(key, "min_foe")),
                 "mean AOE": _r(a.mean(key, "mean_aoe")), "mean FOE": _r(a.mean(key, "mean_foe")),
-                "paper IEA %": paper[0] if paper[0] is not None else "n/a",
-                "paper NLL": paper[1], "paper mean AOE": paper[4], "paper mean FOE": paper[5],
+                # the paper's Table II is a study of MIF-WLSTM only
+                **({"paper IEA %": paper[0] if paper[0] is not None else "n/a",
+                    "paper NLL": paper[1], "paper mean AOE": paper[4], "paper mean FOE": paper[5]}
+                   if model == "wlstm" else dict.fromkeys(PAPER_COLUMNS, "n/a")),
             })
     return rows
 

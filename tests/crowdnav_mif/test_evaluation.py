@@ -110,6 +110,8 @@ def test_cli_quick_run(data_dir, tmp_path, capsys):
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["n_tracks"] == 4 and doc["table1"] and doc["table2"] and doc["table3"]
+    # the paper's Table II studies MIF-WLSTM only: no paper figures beside MIF-ILM rows
+    assert all(r["paper mean AOE"] == "n/a" for r in doc["table2"] if r["method"] == "MIF-ILM")
     for f in ("tables.md", "table1.csv", "table2.csv", "table3.csv", "long_horizon.csv",
               "results.json"):
         assert (out / f).is_file(), f

@@ -1,0 +1,99 @@
+"""What limits the MIF at 2 s? The motion models given the *true* intention (docs/mif.md).
+
+On the windows of the filtering evaluation (cuts at 22, 32, ... observed points, 20 future
+steps), the mean AOE over 20 steps of:
+
+* CV and LM (the baselines of Table I);
+* ILM and WLSTM toward ``--goal-samples`` goals drawn uniformly in the *true* region, with
+  the MIF's heuristic time-to-go (Algorithm 2: distance to the region centre over the mean
+  observed step): the MIF's forecast if its top-1 intention were always right;
+* the same toward the track's true last point with the heuristic time-to-go, and with the
+  true remaining steps (Table III's inputs, here scored over 20 steps only);
+
+and the ratio of the heuristic time-to-go to the true remaining steps. Validation split by
+default (a diagnostic, not a test-split figure).
+
+    CROWDNAV_MIF_DATA=... python scripts/diag_given_intention.py --tracks 400 --out diag_out
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crowdnav_mif.cli.common import markdown_table
+from crowdnav_mif.data import load_dataset, split_tracks
+from crowdnav_mif.evaluation.windows import WindowSpec
+from crowdnav_mif.forum import REGION_CENTRES, sample_in_regions
+from crowdnav_mif.predictors import make_predictor
+from crowdnav_mif.predictors.ilm import ILMModel, time_to_go
+from crowdnav_mif.predictors.wlstm import WLSTMModel
+
+
+def aoe(pred: np.ndarray, truth: np.ndarray) -> float:
+    """Mean over samples and steps of the offset error; ``pred`` (S, H, 2), truth (H, 2)."""
+    return float(np.linalg.norm(pred - truth, axis=-1).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--split", default="val", choices=("train", "val", "test"))
+    ap.add_argument("--tracks", type=int, default=400, help="first N tracks of the split")
+    ap.add_argument("--goal-samples", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="diag_out")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    tracks = getattr(split_tracks(load_dataset().labelled(), mode="random", seed=0),
+                     args.split)[: args.tracks]
+    spec = WindowSpec(horizons=(20,), end=False)
+    models = {"ILM": ILMModel(), "WLSTM": WLSTMModel.pretrained()}
+    baselines = {n: make_predictor(n) for n in ("cv", "lm")}
+    rng = np.random.default_rng(args.seed)
+    k = args.goal_samples
+    err: dict[str, list[float]] = {}
+    ratio = []
+    for tr in tracks:
+        for cut in spec.cuts(tr.n):
+            h, truth = tr.xy[:cut], tr.xy[cut : cut + 20]
+            for name, p in baselines.items():
+                f = p.predict_offline([h], 20, np.random.default_rng(0)).positions[0]
+                err.setdefault(name.upper(), []).append(aoe(f, truth))
+            goals = sample_in_regions(np.full(k, tr.intention), rng)
+            t_heur = int(time_to_go(h, REGION_CENTRES)[tr.intention])
+            t_goal = int(time_to_go(h, tr.xy[-1][None])[0])
+            t_true = tr.n - cut
+            ratio.append(t_heur / t_true)
+            for name, m in models.items():
+                rows = {
+                    f"{name}, true region, heuristic T_g":
+                        m.predict_future([h] * k, goals, np.full(k, t_heur), max_steps=20),
+                    f"{name}, true last point, heuristic T_g":
+                        m.predict_future([h], tr.xy[-1][None], [t_goal], max_steps=20),
+                    f"{name}, true last point, true T_g":
+                        m.predict_future([h], tr.xy[-1][None], [t_true], max_steps=20),
+                }
+                for label, f in rows.items():
+                    err.setdefault(label, []).append(aoe(f, truth))
+    table = [{"forecast": n, "mean AOE 2 s [m]": round(float(np.mean(v)), 3),
+              "windows": len(v)} for n, v in err.items()]
+    r = np.asarray(ratio)
+    doc = {"split": args.split, "tracks": len(tracks), "table": table,
+           "t_go_heuristic_over_true": {"median": float(np.median(r)), "mean": float(r.mean()),
+                                        "share_below_1": float((r < 1).mean())}}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "diag_given_intention.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+    md = (f"{args.split} split, first {len(tracks)} tracks\n\n{markdown_table(table)}\n\n"
+          f"heuristic T_g / true remaining steps: median {np.median(r):.3f}, mean "
+          f"{r.mean():.3f}, below 1 in {100 * (r < 1).mean():.1f} % of windows\n")
+    (out / "diag_given_intention.md").write_text(md, encoding="utf-8")
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

@@ -151,6 +151,14 @@ def accuracy(model, kind: str, tracks, seeds: int, variants=VARIANTS, tau=10.0) 
     return out
 
 
+def add_speedups(rows: list[dict]) -> None:
+    """Add ``speedup_vs_plain``: the plain (340/340) filter time over the row's, same run."""
+    plain = {(r["model"], r["peds"]): r["filter_cpu_ms"] for r in rows if r["slots"] == "340/340"}
+    for r in rows:
+        base = plain.get((r["model"], r["peds"]))
+        r["speedup_vs_plain"] = round(base / r["filter_cpu_ms"], 1) if base else "n/a"
+
+
 def summarise(rows: list[dict]) -> list[dict]:
     """Mean and sd over seeds per (model, variant)."""
     keys = [k for k in rows[0] if k not in ("model", "variant", "seed", "windows",
@@ -213,6 +221,7 @@ def main() -> None:
     (out / "bench_mif.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
     from crowdnav_mif.cli.common import markdown_table
 
+    add_speedups(doc["speed"])
     md = "## Speed\n\n" + (markdown_table(doc["speed"], ".2f") if doc["speed"] else "(skipped)")
     if doc["accuracy"]:
         md += "\n\n## Plain (340/340 slots) vs deduplicated, val split, mean ± sd over seeds\n\n"

@@ -198,7 +198,11 @@ class Predictor(ABC):
         if pos.shape[0] != ids.shape[0]:
             raise ValueError(f"{ids.shape[0]} ids but {pos.shape[0]} positions")
         if not np.all(np.isfinite(pos)):
-            raise ValueError("update() positions contain NaN or inf")
+            bad = ids[~np.isfinite(pos).all(axis=1)]
+            raise ValueError(f"update() positions contain NaN or inf (ids {bad.tolist()})")
+        uniq, counts = np.unique(ids, return_counts=True)
+        if np.any(counts > 1):
+            raise ValueError(f"update() got duplicate ids {uniq[counts > 1].tolist()}")
         present = set(ids.tolist())
         for gone in [k for k in self._hist if k not in present]:
             del self._hist[gone]

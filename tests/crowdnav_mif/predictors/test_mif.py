@@ -206,3 +206,16 @@ def test_chunked_model_calls_equal_one_call():
         res.append((np.stack([p.belief(k) for k in range(3)]), p.predict(15).positions))
     np.testing.assert_array_equal(res[0][0], res[1][0])
     np.testing.assert_array_equal(res[0][1], res[1][1])
+
+
+def test_update_rejects_bad_input_naming_the_ids():
+    p = make_predictor("cv")
+    p.reset(np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"NaN or inf \(ids \[7\]\)"):
+        p.update([3, 7], np.array([[0.0, 1.0], [np.nan, 2.0]]))
+    with pytest.raises(ValueError, match=r"duplicate ids \[4\]"):
+        p.update([4, 4], np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="2 ids but 1 positions"):
+        p.update([1, 2], np.zeros((1, 2)))
+    p.update([1], np.zeros((1, 2)))  # the failed calls changed nothing
+    assert p.history(1).shape == (1, 2)

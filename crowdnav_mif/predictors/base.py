@@ -200,10 +200,10 @@ class Predictor(ABC):
         if not np.all(np.isfinite(pos)):
             bad = ids[~np.isfinite(pos).all(axis=1)]
             raise ValueError(f"update() positions contain NaN or inf (ids {bad.tolist()})")
-        uniq, counts = np.unique(ids, return_counts=True)
-        if np.any(counts > 1):
-            raise ValueError(f"update() got duplicate ids {uniq[counts > 1].tolist()}")
         present = set(ids.tolist())
+        if len(present) != len(ids):  # the set is needed anyway: no extra work per step
+            uniq, counts = np.unique(ids, return_counts=True)
+            raise ValueError(f"update() got duplicate ids {uniq[counts > 1].tolist()}")
         for gone in [k for k in self._hist if k not in present]:
             del self._hist[gone]
             self._on_forget(gone)

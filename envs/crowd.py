@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crowdnav_mif.data.splits import BLOCK_S, TEST_EVERY, time_block_is_test
 from crowdnav_mif.data.types import Track
 from crowdnav_mif.forum import N_INTENTIONS
 
@@ -35,8 +36,8 @@ class SplitSpec:
     """
 
     mode: str = "by-time"
-    block_s: float = 120.0
-    test_every: int = 5
+    block_s: float = BLOCK_S
+    test_every: int = TEST_EVERY
     test_days: tuple[str, ...] | None = None
 
 
@@ -161,9 +162,9 @@ class ReplayCrowd:
             labels = sorted(d.day for d in self.days)
             test_days = set(self.spec.test_days or labels[4::5] or labels[-1:])
             is_test = np.full(n, day.day in test_days)
-        elif self.spec.mode == "by-time":
-            block = np.floor_divide(day.start, max(1, round(self.spec.block_s / self.dt)))
-            is_test = (block % self.spec.test_every) == self.spec.test_every - 1
+        elif self.spec.mode == "by-time":  # the project's one split definition
+            is_test = time_block_is_test(day.start, self.dt, self.spec.block_s,
+                                         self.spec.test_every)
         else:
             raise ValueError(f"split mode must be 'by-time' or 'by-day', got {self.spec.mode!r}")
         return np.flatnonzero(is_test if self.split == "test" else ~is_test)

@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from crowdnav_mif import forum
 from crowdnav_mif.config import ConfigError, merge_config
+from crowdnav_mif.data.splits import BLOCK_S, TEST_EVERY
 from crowdnav_mif.data.types import DT
 
 from .crowd import EpisodeCrowd, ReplayCrowd
@@ -163,8 +164,8 @@ class CrowdNavForumEnv(gym.Env):
             "days": None,  # day labels to replay, e.g. ["24Aug"] (None: all found)
             "split": "train",  # "train" | "test" | "all": disjoint pedestrians
             "split_mode": "by-time",  # "by-time" (blocks of each day) | "by-day"
-            "split_block_s": 120.0,  # [s] block length of the by-time split
-            "split_test_every": 5,  # every n-th block is test (by-time)
+            "split_block_s": BLOCK_S,  # [s] block length of the by-time split (120 s)
+            "split_test_every": TEST_EVERY,  # every n-th block is test (by-time; 5)
             "test_days": None,  # by-day: the test days (None: every 5th day)
             "density": 1,  # overlaid time windows (x1, x2, x3, ...)
             "min_peds": 1,  # pedestrians present at the start of each window

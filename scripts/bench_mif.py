@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crowdnav_mif.data import load_dataset, split_tracks
+from crowdnav_mif.data import load_dataset
+from crowdnav_mif.data.splits import project_split
 from crowdnav_mif.evaluation.windows import WindowSpec, run_filtering
 from crowdnav_mif.predictors import make_predictor
 
@@ -193,7 +194,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     notes: list[str] = []
-    sp = split_tracks(load_dataset().labelled(), mode="random", seed=0)
+    sp = project_split(load_dataset().labelled())
     long = [t for t in sp.val if t.n >= 100][:10]
     doc: dict = {"speed": [], "accuracy": [], "notes": notes, "threads": args.threads}
     for kind in args.models.split(","):

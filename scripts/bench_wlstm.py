@@ -28,9 +28,9 @@ from crowdnav_mif.predictors.wlstm import WLSTMModel
 
 def _history(t_obs: int) -> tuple[np.ndarray, str]:
     try:
-        from crowdnav_mif.data import load_dataset, split_tracks
+        from crowdnav_mif.data import load_dataset, project_split
 
-        val = split_tracks(load_dataset().labelled(), mode="random", seed=0).val
+        val = project_split(load_dataset().labelled()).val
         tr = next(t for t in val if t.n >= 3 * t_obs)
         return tr.xy[:t_obs], f"val track {tr.track_id}"
     except Exception:  # noqa: BLE001 - no data: a synthetic walk

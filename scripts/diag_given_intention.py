@@ -26,7 +26,8 @@ import numpy as np
 import torch
 
 from crowdnav_mif.cli.common import markdown_table
-from crowdnav_mif.data import load_dataset, split_tracks
+from crowdnav_mif.data import load_dataset
+from crowdnav_mif.data.splits import project_split
 from crowdnav_mif.evaluation.windows import WindowSpec
 from crowdnav_mif.forum import REGION_CENTRES, sample_in_regions
 from crowdnav_mif.predictors import make_predictor
@@ -48,7 +49,7 @@ def main() -> None:
     ap.add_argument("--out", default="diag_out")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    tracks = getattr(split_tracks(load_dataset().labelled(), mode="random", seed=0),
+    tracks = getattr(project_split(load_dataset().labelled()),
                      args.split)[: args.tracks]
     spec = WindowSpec(horizons=(20,), end=False)
     models = {"ILM": ILMModel(), "WLSTM": WLSTMModel.pretrained()}

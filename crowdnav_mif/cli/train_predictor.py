@@ -30,8 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     for cmd, (kind, help_text) in KINDS.items():
         p = subparsers.add_parser(cmd, help=f"train the {help_text}".replace("%", "%%"),
                                   description=(
-            f"Train the {help_text} on the train split (split_tracks(mode='random', seed=0) "
-            "of the labelled tracks), validating every epoch with early stopping."))
+            f"Train the {help_text} on the train split (the project split of the labelled "
+            "tracks, shared with the environment: its test blocks are never seen), "
+            "validating every epoch with early stopping."))
         if kind == "wlstm":
             p.add_argument("--stage", default="all", choices=["0", "25", "50", "75", "all"],
                            help="observed percentage of the stage model to train (default all)")

@@ -2,9 +2,9 @@
 
 Public API::
 
-    from crowdnav_mif.data import load_dataset, load_forum, split_tracks
+    from crowdnav_mif.data import load_dataset, load_forum, project_split, split_tracks
     ds = load_dataset()                 # real days from $CROWDNAV_MIF_DATA, cached
-    split = split_tracks(ds.labelled(), mode="random", seed=0)
+    split = project_split(ds.labelled())   # the env's time blocks: one split for all
 
 The synthetic crowd (:mod:`crowdnav_mif.data.synthetic`) is imported lazily by
 :func:`load_forum` when no data directory is configured.
@@ -19,7 +19,7 @@ from crowdnav_mif.data.pipeline import (
     load_forum,
     process_day,
 )
-from crowdnav_mif.data.splits import split_tracks
+from crowdnav_mif.data.splits import project_split, split_tracks
 from crowdnav_mif.data.types import DT, DataFormatError, Dataset, DayReport, Split, Track
 
 __all__ = [
@@ -34,5 +34,6 @@ __all__ = [
     "load_dataset",
     "load_forum",
     "process_day",
+    "project_split",
     "split_tracks",
 ]

@@ -59,10 +59,11 @@ class EvalConfig:
 
 
 def load_split_tracks(split: str, data: str | None, max_tracks: int | None):
-    """Labelled tracks of a split of ``load_dataset`` (random split, seed 0)."""
-    from crowdnav_mif.data import load_dataset, split_tracks
+    """Labelled tracks of a split of ``load_dataset`` (the project split, shared with the env)."""
+    from crowdnav_mif.data import load_dataset
+    from crowdnav_mif.data.splits import project_split
 
-    sp = split_tracks(load_dataset(data).labelled(), mode="random", seed=0)
+    sp = project_split(load_dataset(data).labelled())
     tracks = {"test": sp.test, "val": sp.val, "train": sp.train}[split]
     return tracks[:max_tracks] if max_tracks else tracks
 

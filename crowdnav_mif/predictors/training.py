@@ -443,7 +443,10 @@ def load_split(
     max_tracks: int | None = None,
     seed: int = 0,
 ):
-    """The labelled tracks split ``split_tracks(mode="random", seed=0)`` and card fields.
+    """The labelled tracks in the project split (``project_split``) and card fields.
+
+    The split is the environment's: test = every 5th 120 s block of each day (the env's
+    held-out pedestrians), val = a seeded 10 % of each day's other tracks, train = the rest.
 
     Args:
         data: Edinburgh data directory (default ``$CROWDNAV_MIF_DATA``).
@@ -456,7 +459,8 @@ def load_split(
     Returns:
         (Split, dict of model-card fields: days, source, split).
     """
-    from crowdnav_mif.data import load_dataset, split_tracks
+    from crowdnav_mif.data import load_dataset
+    from crowdnav_mif.data.splits import PROJECT_SPLIT, project_split
     from crowdnav_mif.data.types import Split
 
     if synthetic:
@@ -465,15 +469,16 @@ def load_split(
         ds = generate_day(seed=seed)
     else:
         ds = load_dataset(data, days)
-    split = split_tracks(ds.labelled(), mode="random", seed=0)
+    split = project_split(ds.labelled())
     if max_tracks is not None:
         n_val = max(1, max_tracks // 10)
         split = Split(_spread(split.train, max_tracks), _spread(split.val, n_val), split.test)
     fields = {
         "source": ds.source,
         "days": sorted({t.day for t in split.train}),
-        "split": {"mode": "random", "seed": 0, "test_frac": 0.2, "val_frac": 0.1,
-                  "on": "labelled tracks", "n_train": len(split.train), "n_val": len(split.val),
+        "split": {**PROJECT_SPLIT, "on": "labelled tracks",
+                  "seen": "train split only (val for model selection); never the env's "
+                          "test blocks", "n_train": len(split.train), "n_val": len(split.val),
                   "n_test": len(split.test), "max_tracks": max_tracks},
     }
     return split, fields

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crowdnav_mif.data import Track, split_tracks
+from crowdnav_mif.data import Track, project_split, split_tracks
 
 
 def fake_tracks(days: dict[str, int]) -> list[Track]:
@@ -60,7 +60,7 @@ def test_by_day_split() -> None:
 
 
 def test_split_errors() -> None:
-    with pytest.raises(ValueError, match="unknown split mode 'x' \\(known: random, by-day\\)"):
+    with pytest.raises(ValueError, match="unknown split mode 'x' \\(known: random, by-day, by-time\\)"):
         split_tracks(TRACKS, mode="x")
     with pytest.raises(ValueError, match="test_frac must be in \\[0, 1\\), got 1.5"):
         split_tracks(TRACKS, test_frac=1.5)
@@ -68,3 +68,33 @@ def test_split_errors() -> None:
         split_tracks(TRACKS, mode="by-day", test_days=["01Jan"])
     with pytest.raises(ValueError, match="track ids are not unique"):
         split_tracks(TRACKS + TRACKS[:1])
+
+
+def test_by_time_split_is_the_time_block_rule() -> None:
+    """Test = tracks whose first point lies in every 5th 120 s block; val from the rest."""
+    tracks = [Track(f"D:R{k}", "D", 300 * k, np.zeros((3, 2)), k % 34) for k in range(200)]
+    s = project_split(tracks)
+    blocks = {t.track_id: (t.start_step // 1200) % 5 for t in tracks}
+    assert {blocks[t.track_id] for t in s.test} == {4}
+    assert all(blocks[t.track_id] != 4 for t in s.train + s.val)
+    parts = [set(ids(p)) for p in (s.train, s.val, s.test)]
+    assert not (parts[0] & parts[1] or parts[0] & parts[2] or parts[1] & parts[2])
+    assert set.union(*parts) == set(ids(tracks))
+    assert len(s.test) == 40 and len(s.val) == round(0.1 * 160)
+
+
+def test_env_and_predictors_share_one_split() -> None:
+    """The env's held-out pedestrians are exactly the predictors' test tracks."""
+    from envs.crowd import ReplayCrowd
+
+    rng = np.random.default_rng(0)
+    tracks = [Track(f"{d}:R{k}", d, int(rng.integers(0, 20000)),
+                    rng.uniform(2, 8, (int(rng.integers(5, 50)), 2)), k % 34)
+              for d in ("D1", "D2") for k in range(150)]  # starts over ~17 blocks per day
+    split = project_split(tracks)
+    for name, mine in (("test", split.test), ("train", split.train + split.val)):
+        crowd = ReplayCrowd(tracks, split=name)
+        env_ids = {d.tracks[k].track_id for d, m in zip(crowd.days, crowd._members,
+                                                        strict=True) for k in m.tolist()}
+        assert env_ids == set(ids(mine))
+    assert len(split.test) > 0

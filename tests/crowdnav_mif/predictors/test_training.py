@@ -111,7 +111,7 @@ def test_cli_train_lstm_synthetic(tmp_path, capsys):
     assert (tmp_path / "w" / "lstm.pt").is_file()
     assert (tmp_path / "runs" / "lstm" / "tb").is_dir()
     cards = json.loads((tmp_path / "w" / "model_card.json").read_text())
-    assert cards["lstm"]["split"]["mode"] == "random"
+    assert cards["lstm"]["split"]["mode"] == "by-time"
 
 
 def test_cli_rejects_missing_cuda(capsys):

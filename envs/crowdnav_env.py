@@ -19,6 +19,12 @@ from .crowd import EpisodeCrowd, ReplayCrowd
 from .episode import EpisodeStats, make_crowd, make_forecast_source, validate_config
 from .forecast_cache import ForecastFrame, ForecastSpec
 from .observations import ObsContext, ObservationBuilder
+from .reactive import (
+    ReactivePedestrians,
+    default_reactive_config,
+    forecast_observation_config,
+    validate_pedestrians,
+)
 from .rewards import StepOutcome, compute_rewards, default_reward_config, forecast_intrusion
 from .world import PedMotion, World
 
@@ -128,6 +134,7 @@ class CrowdNavForumEnv(gym.Env):
     ) -> None:
         self.config = merge_config(self.default_config(), config, where="env config")
         validate_config(self.config)
+        validate_pedestrians(self.config)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
@@ -146,10 +153,14 @@ class CrowdNavForumEnv(gym.Env):
             seed=int(obs_cfg["forecast_seed"]),
         )
         self.builder = ObservationBuilder(obs_cfg)
-        self.forecaster = make_forecast_source(obs_cfg, self.spec_f, self.crowd_source)
+        self.forecaster = make_forecast_source(forecast_observation_config(c), self.spec_f,
+                                               self.crowd_source)
         self.observation_space = self.builder.space
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.world = World(forum.FLOOR, self.r_robot, self.r_ped, self.dt)
+        self.reactive = None  # the pedestrians' avoidance step in "reactive" mode
+        if c["pedestrians"] == "reactive":
+            self.reactive = ReactivePedestrians(c["reactive"], self.r_robot, self.r_ped, self.dt)
         diagonal = math.hypot(forum.FLOOR[2] - forum.FLOOR[0], forum.FLOOR[3] - forum.FLOOR[1])
         self._max_steps_cap = self._time_limit_steps(diagonal)
         self._renderer: Any = None
@@ -194,6 +205,8 @@ class CrowdNavForumEnv(gym.Env):
                 "forecast_seed": 0,  # rng seed of the cached predictor run
             },
             "rewards": default_reward_config(),
+            "pedestrians": "replay",  # "replay" (as recorded) | "reactive" (yield to the robot)
+            "reactive": default_reactive_config(),  # avoidance parameters (envs/reactive.py)
         }
 
     # --- Gymnasium API --------------------------------------------------------------------
@@ -205,9 +218,12 @@ class CrowdNavForumEnv(gym.Env):
         super().reset(seed=seed)
         length = self.frame_skip * self._max_steps_cap + 2 + self.spec_f.horizon
         ep, start, goal = self._sample_episode(length)
+        if self.reactive is None:
+            self._pos_far = np.where(ep.present[..., None], ep.pos, _FAR)
+            self._motion = PedMotion.from_positions(ep.pos, self.dt)
+        else:  # the observed crowd: its rows are rewritten as the pedestrians yield
+            ep, self._pos_far, self._motion = self.reactive.reset(ep, _FAR)
         self._episode = ep
-        self._pos_far = np.where(ep.present[..., None], ep.pos, _FAR)
-        self._motion = PedMotion.from_positions(ep.pos, self.dt)
         self.goal, self.t, self.steps, self._done = goal, 0, 0, False
         self.max_steps = self._time_limit_steps(float(np.linalg.norm(goal - start)))
         self.heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
@@ -355,6 +371,8 @@ class CrowdNavForumEnv(gym.Env):
         tol, (gx, gy) = float(self.config["goal_tolerance"]), self.goal
         for _ in range(self.frame_skip):
             bx, by = self.world.robot_xy
+            if self.reactive is not None:
+                self.reactive.step(self.t, (bx, by), self.robot_vel)
             contacts = self.world.step(self._command(a), self._motion, self.t)
             self.t += 1
             x, y = self.world.robot_xy

@@ -22,7 +22,7 @@ from .observations import ObsContext, ObservationBuilder
 from .reactive import (
     ReactivePedestrians,
     default_reactive_config,
-    forecast_observation_config,
+    reactive_forecasts,
     validate_pedestrians,
 )
 from .rewards import StepOutcome, compute_rewards, default_reward_config, forecast_intrusion
@@ -153,14 +153,14 @@ class CrowdNavForumEnv(gym.Env):
             seed=int(obs_cfg["forecast_seed"]),
         )
         self.builder = ObservationBuilder(obs_cfg)
-        self.forecaster = make_forecast_source(forecast_observation_config(c), self.spec_f,
-                                               self.crowd_source)
-        self.observation_space = self.builder.space
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.world = World(forum.FLOOR, self.r_robot, self.r_ped, self.dt)
+        self.forecaster = make_forecast_source(obs_cfg, self.spec_f, self.crowd_source)
         self.reactive = None  # the pedestrians' avoidance step in "reactive" mode
         if c["pedestrians"] == "reactive":
             self.reactive = ReactivePedestrians(c["reactive"], self.r_robot, self.r_ped, self.dt)
+            self.forecaster = reactive_forecasts(self.forecaster, self.reactive)
+        self.observation_space = self.builder.space
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.world = World(forum.FLOOR, self.r_robot, self.r_ped, self.dt)
         diagonal = math.hypot(forum.FLOOR[2] - forum.FLOOR[0], forum.FLOOR[3] - forum.FLOOR[1])
         self._max_steps_cap = self._time_limit_steps(diagonal)
         self._renderer: Any = None

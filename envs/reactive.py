@@ -20,10 +20,18 @@ The observed crowd is a copy of the episode's arrays whose row t + 1 is overwrit
 episode reaches it, so every reader (observation, collision checks, ``scene()``, online
 forecasts) sees the deviated positions; ``pos_hold`` (the oracle's future) stays the
 recording's.
+
+Forecasts (:func:`reactive_forecasts`): the day cache holds forecasts of recorded histories,
+which are still right for a pedestrian whose observed history equals its recording;
+:class:`ReactiveForecasts` serves those from the cache and runs the predictor online, one
+instance per pedestrian, for each pedestrian from the step it first leaves its path
+(warmed up on its history since it entered). ``forecast_mode="online"`` runs the predictor
+online on everyone's observed positions instead.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from typing import Any
@@ -31,8 +39,10 @@ from typing import Any
 import numpy as np
 
 from crowdnav_mif.config import ConfigError
+from crowdnav_mif.predictors import Predictor
 
 from .crowd import EpisodeCrowd
+from .forecast_cache import CachedSource, ForecastFrame, ForecastSpec, run_predictor, summarise
 from .world import PedMotion
 
 PEDESTRIAN_MODES = ("replay", "reactive")
@@ -63,23 +73,6 @@ def validate_pedestrians(c: dict[str, Any]) -> None:
         ok = isinstance(value, (int, float)) and math.isfinite(value)
         if not (ok and (value > 0 or (key in _MAY_BE_ZERO and value >= 0))):
             raise ConfigError(f"env config 'reactive.{key}' must be a number > 0, got {value!r}")
-
-
-def forecast_observation_config(c: dict[str, Any]) -> dict[str, Any]:
-    """The observation config the forecast source is built from.
-
-    Reactive pedestrians depend on the robot, so the on-disk cache (recorded paths) does not
-    hold their forecasts: the predictor runs online on the observed positions.
-    """
-    o = c["observation"]
-    if c["pedestrians"] != "reactive" or o["predictor"] in ("none", "oracle"):
-        return o
-    if o["forecast_mode"] == "cached":
-        raise ConfigError(
-            "env config 'observation.forecast_mode' 'cached' does not apply to "
-            "pedestrians 'reactive' (the cache holds recorded paths): use 'online' or 'auto'"
-        )
-    return {**o, "forecast_mode": "online"}
 
 
 class ReactivePedestrians:
@@ -216,3 +209,86 @@ class ReactivePedestrians:
         self.motion.disp[t, i] = math.sqrt(float((step * step).sum()))
         self.motion.vel[t, i] = step / self.dt
         self.max_deviation[i] = max(self.max_deviation[i], float(np.hypot(*(new - rec))))
+
+
+def reactive_forecasts(source: Any, peds: ReactivePedestrians) -> Any:
+    """The forecast source of reactive mode for the replay-mode ``source``.
+
+    A :class:`~envs.forecast_cache.CachedSource` becomes a :class:`ReactiveForecasts`;
+    online, oracle (the recorded future) and no forecasts stay as they are.
+    """
+    if isinstance(source, CachedSource):
+        return ReactiveForecasts(source.predictor, source.spec, peds)
+    return source
+
+
+class ReactiveForecasts(CachedSource):
+    """Cached forecasts for pedestrians on their recorded path, online ones for the others.
+
+    The predictors of the project forecast each pedestrian from its own history (the MIF
+    shares only its random generator), so a pedestrian whose observed history equals its
+    recording has exactly the forecast the cache stores (CV, LM, ILM), or a draw of the same
+    filter (MIF). A pedestrian that has left its path gets a predictor instance of its own (a
+    copy of ``predictor``, reset with a generator drawn from the episode's), fed its history
+    since it entered and then its observed position every step; it keeps it until it leaves.
+
+    Args:
+        predictor: the predictor (its cache is built on first use of a day).
+        spec: what a forecast holds.
+        peds: the episode's reactive pedestrians (who has deviated).
+    """
+
+    def __init__(self, predictor: Predictor, spec: ForecastSpec, peds: ReactivePedestrians
+                 ) -> None:
+        super().__init__(predictor, spec)
+        self.peds = peds
+        self._pool: list[Predictor] = []
+
+    def reset(self, crowd: EpisodeCrowd, rng: np.random.Generator) -> None:
+        """Cached rows of the episode; no pedestrian has deviated yet."""
+        super().reset(crowd, rng)
+        self.crowd, self._rng = crowd, rng
+        self._own: dict[int, Predictor] = {}
+        self._frames: dict[int, ForecastFrame] = {}
+
+    def observe(self, t: int) -> None:
+        """Feed the deviated pedestrians' positions at step ``t``; predict on forecast steps."""
+        present = self.crowd.present[t] if t < len(self.crowd.present) else None
+        for i in [i for i in self._own if present is None or not present[i]]:
+            self._pool.append(self._own.pop(i))
+            self._frames.pop(i, None)
+        if present is None:
+            return
+        ids = np.array([0], np.int64)
+        for i in np.flatnonzero((self.peds.max_deviation > 0) & present).tolist():
+            ids[0] = i
+            p = self._own.get(i)
+            if p is None:
+                p = self._start(i, t)
+            p.update(ids, self.crowd.pos[t, i][None])
+            if t % self.spec.stride == 0:
+                pred = run_predictor(p, ids, self.spec.horizon)
+                self._frames[i] = summarise(pred, self.spec)
+
+    def get(self, t: int, ids: np.ndarray) -> ForecastFrame:
+        """The cached rows, with the online forecasts of deviated pedestrians in place."""
+        out = super().get(t, ids)
+        for r, i in enumerate(ids.tolist()):
+            f = self._frames.get(i)
+            if f is not None:
+                out.traj[r], out.prob[r], out.label[r], out.belief[r] = (
+                    f.traj[0], f.prob[0], f.label[0], f.belief[0])
+        return out
+
+    def _start(self, i: int, t: int) -> Predictor:
+        """A fresh predictor for pedestrian i, warmed up on its history before step t."""
+        p = self._pool.pop() if self._pool else copy.deepcopy(self.predictor)
+        p.reset(np.random.default_rng(self._rng.integers(2**63)))
+        rel = int(self.crowd.start_rel[i])
+        before = self.crowd.track(i).xy[: max(0, -rel)]  # recorded, before the episode
+        hist = np.concatenate([before, self.crowd.pos[max(rel, 0) : t, i]])
+        ids = np.array([i], np.int64)
+        for q in hist:
+            p.update(ids, q[None])
+        self._own[i] = p
+        return p

@@ -12,7 +12,7 @@ from crowdnav_mif.config import ConfigError
 from envs.crowd import ReplayCrowd
 from envs.crowdnav_env import CrowdNavForumEnv
 from envs.forecast_cache import OnlineSource, OracleSource
-from envs.reactive import ReactivePedestrians, default_reactive_config
+from envs.reactive import ReactiveForecasts, ReactivePedestrians, default_reactive_config
 from envs.world import PedMotion
 
 REACTIVE = {"pedestrians": "reactive"}
@@ -68,14 +68,15 @@ def _same_info(a: dict, b: dict) -> bool:
 
 
 def _head_on(track_factory, mode: str, predictor: str = "none", action=(0.0, 0.0),
-             n_steps: int = 150):
+             n_steps: int = 150, forecast_mode: str = "auto"):
     """A pedestrian walks along y = 6 toward x = 0 at 1 m/s; the robot starts 7 m ahead of it.
 
     Returns the env, the surface gaps [m] after each step and the last info.
     """
     ped = track_factory(0, "H", 0, (15.0, 6.0), (0.2, 6.0), 1.0)
-    env = CrowdNavForumEnv({"observation": {"predictor": predictor}, "spawn_clearance": 0.0,
-                            "pedestrians": mode}, crowd=ReplayCrowd([ped], split="all"))
+    obs = {"predictor": predictor, "forecast_mode": forecast_mode}
+    env = CrowdNavForumEnv({"observation": obs, "spawn_clearance": 0.0, "pedestrians": mode},
+                           crowd=ReplayCrowd([ped], split="all"))
     seed = 0
     while True:  # a window that starts with the pedestrian far enough to the right
         env.reset(seed=seed)
@@ -116,11 +117,15 @@ def test_robot_driving_into_a_pedestrian_collides_later_or_not(track_factory):
     assert g_react.min() > g_replay.min()
 
 
-def test_forecasts_follow_the_observed_positions_oracle_the_recorded(track_factory):
+@pytest.mark.parametrize(("mode", "source"), [("online", OnlineSource),
+                                              ("auto", ReactiveForecasts)])
+def test_forecasts_follow_the_observed_positions_oracle_the_recorded(track_factory, mode,
+                                                                     source):
     # 30 steps in: the pedestrian is yielding (replay has not collided yet)
     rep, _, _ = _head_on(track_factory, "replay", predictor="cv", n_steps=30)
-    rea, _, _ = _head_on(track_factory, "reactive", predictor="cv", n_steps=30)
-    assert isinstance(rea.forecaster, OnlineSource)
+    rea, _, _ = _head_on(track_factory, "reactive", predictor="cv", n_steps=30,
+                         forecast_mode=mode)
+    assert type(rea.forecaster) is source
     p_rep, p_rea = rep.scene().ped_pos[0], rea.scene().ped_pos[0]
     assert abs(p_rea[1] - 6.0) > 0.1 and p_rep[1] == 6.0  # deviated off the line y = 6
     f_rep, f_rea = rep._last_forecast.traj[0, 0], rea._last_forecast.traj[0, 0]
@@ -131,6 +136,32 @@ def test_forecasts_follow_the_observed_positions_oracle_the_recorded(track_facto
     t, sub = orc.t - orc.t % orc.frame_skip, orc.spec_f.sub
     future = orc.reactive._rec[t + 1 + sub, 0]
     assert np.allclose(orc._last_forecast.traj[0, 0], future, atol=1e-5)  # recorded future
+
+
+@pytest.mark.parametrize("predictor", ["cv", "lm"])
+def test_cache_for_pedestrians_on_their_path_equals_online(small_crowd, predictor):
+    # deterministic per-pedestrian predictors: cache rows + per-pedestrian online forecasts of
+    # the deviated ones give exactly the forecasts of running the predictor on everyone
+    cfg = {**REACTIVE, "density": 3}
+    envs = [CrowdNavForumEnv({**cfg, "observation": {"predictor": predictor,
+                                                     "forecast_mode": m}}, crowd=small_crowd)
+            for m in ("auto", "online")]
+    assert type(envs[0].forecaster) is ReactiveForecasts
+    assert type(envs[1].forecaster) is OnlineSource
+    deviated = 0
+    for seed in range(3):
+        obs = [e.reset(seed=seed)[0] for e in envs]
+        for _ in range(120):
+            s = envs[0].scene()
+            toward = s.ped_pos[0] if len(s.ped_pos) else s.goal  # drive into pedestrians
+            a = envs[0].velocity_to_action(toward - s.robot_pos)
+            out = [e.step(a) for e in envs]
+            for k in obs[0]:
+                assert np.array_equal(out[0][0][k], out[1][0][k]), k
+            if out[0][2] or out[0][3]:
+                break
+        deviated += int((envs[0].reactive.max_deviation > 0).sum())
+    assert deviated >= 2
 
 
 def test_reactive_reset_is_deterministic(small_crowd):
@@ -171,8 +202,6 @@ def test_reactive_check_env_and_space(small_crowd):
         ({"pedestrians": "ghost"}, "'pedestrians' must be one of"),
         ({**REACTIVE, "reactive": {"neighbor_dist": -1.0}}, "'reactive.neighbor_dist' must be"),
         ({**REACTIVE, "reactive": {"speed": 1.0}}, "unknown key 'speed'"),
-        ({**REACTIVE, "observation": {"forecast_mode": "cached"}},
-         "'cached' does not apply to pedestrians 'reactive'"),
     ],
 )
 def test_reactive_config_errors(small_crowd, cfg, match):

@@ -67,8 +67,10 @@ class CrowdNavForumEnv(gym.Env):
     The forum floor (15.8 m x 11.9 m, :data:`crowdnav_mif.forum.FLOOR`) is a pymunk space with
     static walls; the robot is a dynamic circle (radius 0.3 m) driven by velocity commands;
     pedestrians are kinematic circles (0.3 m) moved along recorded Edinburgh tracks (or the
-    synthetic forum crowd), entering and leaving through the floor's edges as recorded. They
-    do not react to the robot. Physics runs at the data's dt = 0.1 s; one action lasts
+    synthetic forum crowd), entering and leaving through the floor's edges as recorded. With
+    ``pedestrians="replay"`` (default) they do not react to the robot; ``"reactive"`` makes
+    them yield to it (ORCA) and return to their recorded paths (:mod:`envs.reactive`).
+    Physics runs at the data's dt = 0.1 s; one action lasts
     ``frame_skip`` physics steps (default 2, i.e. 0.2 s). Train and test replay disjoint
     pedestrians; ``density`` k overlays k time windows for busier scenes.
 

@@ -1,0 +1,35 @@
+# rl-zoo3 hyperparameters for the forum env, the same PPO settings as agents/configs/ppo_none.yaml
+# (SB3 MultiInputPolicy on the Dict observation). Use with:
+#   python -m rl_zoo3.train --algo ppo --env CrowdNavForum-v0 --gym-packages crowdnav_mif \
+#     --conf-file agents/configs/rl_zoo3/ppo.yml \
+#     --env-kwargs "config:{'density': 3, 'observation': {'predictor': 'cv'}}"
+# (pip install -c constraints.txt rl-zoo3). Evaluation on the held-out pedestrians goes through
+# `crowdnav-mif evaluate`, which needs the project's own model metadata: rl-zoo3 runs are for
+# hyperparameter search and comparison, the project's `crowdnav-mif train` ships policies.
+CrowdNavForum-v0:
+  policy: 'MultiInputPolicy'
+  n_envs: 2
+  n_timesteps: !!float 2e5
+  learning_rate: !!float 3e-4
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[128, 128])"
+
+CrowdNavForumSynthetic-v0:
+  policy: 'MultiInputPolicy'
+  n_envs: 2
+  n_timesteps: !!float 2e5
+  learning_rate: !!float 3e-4
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[128, 128])"

@@ -38,7 +38,7 @@ def default_config() -> dict[str, Any]:
         "forecast_subset": {},
         # observations and actions in the robot-centred goal-aligned frame (GoalFrame)
         "goal_frame": False,
-        # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" (agents.features)
+        # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
         "features": {"type": "flat", "kwargs": {}},
         "ppo": {
             "policy": "MultiInputPolicy",

@@ -117,9 +117,59 @@ class ScaledFlatExtractor(BaseFeaturesExtractor):
         return torch.cat([obs[k].reshape(b, -1) for k in self.keys], dim=1) * self.scale
 
 
+class EgoAttentionExtractor(PedestrianSetExtractor):
+    """Robot-query multi-head attention over the masked pedestrian slots.
+
+    HighwayEnv's ego-attention (Leurent & Mercat 2019) and SARL's attentive pooling (Chen et
+    al. 2019): each present slot (its relative state, forecast trajectories, probabilities
+    and belief, as in :class:`PedestrianSetExtractor`) is embedded by a shared MLP; the
+    robot's embedding is the query, the slots' embeddings keys and values; absent slots are
+    masked out of the softmax, so padding never changes the output. With no pedestrian
+    present the attention output is zero. The robot embedding is concatenated to the
+    attended pedestrian summary.
+
+    Args:
+        observation_space: the env's Dict space.
+        hidden: width of the slot and robot embeddings (a multiple of ``heads``).
+        heads: attention heads.
+        pos_scale: [m] positions are divided by this.
+        use_belief: include the 34-intention belief in each slot.
+
+    Output: ``2 * hidden`` features.
+    """
+
+    def __init__(
+        self, observation_space: spaces.Dict, hidden: int = 64, heads: int = 4,
+        pos_scale: float = 5.0, use_belief: bool = True,
+    ) -> None:
+        if hidden % heads:
+            raise ValueError(f"hidden ({hidden}) must be a multiple of heads ({heads})")
+        super().__init__(observation_space, hidden=hidden, robot_hidden=hidden,
+                         pos_scale=pos_scale, use_belief=use_belief)
+        self._features_dim = 2 * hidden
+        self.attn = nn.MultiheadAttention(hidden, heads, batch_first=True)
+
+    def forward(self, obs: dict[str, Any]) -> torch.Tensor:
+        """(batch, 2 * hidden) features."""
+        mask = obs["pedestrians_mask"].reshape(-1, self.k) > 0.5  # (B, K) present
+        slots = self.slot_net(self._slots(obs))  # (B, K, hidden)
+        robot = obs["robot"].clone()
+        robot[:, :3] = robot[:, :3] / self.pos_scale
+        q = self.robot_net(robot)  # (B, hidden)
+        # a row with no pedestrian attends to a dummy key and its output is zeroed below
+        # (an all-masked softmax would be NaN)
+        none = ~mask.any(dim=1)
+        pad = (~mask).clone()
+        pad[none, 0] = False
+        att, _ = self.attn(q[:, None], slots, slots, key_padding_mask=pad, need_weights=False)
+        att = att[:, 0] * (~none).to(att.dtype)[:, None]
+        return torch.cat([q, att], dim=-1)
+
+
 #: ``features.type`` in an agent config -> SB3 features extractor class (None: SB3 default)
 EXTRACTORS: dict[str, type[BaseFeaturesExtractor] | None] = {
     "flat": None,
     "pedset": PedestrianSetExtractor,
     "scaled": ScaledFlatExtractor,
+    "attention": EgoAttentionExtractor,
 }

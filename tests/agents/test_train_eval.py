@@ -117,8 +117,8 @@ def test_unknown_extractor_is_named(tmp_path):
     from standin_env import STANDIN
 
     cfg = _ci_config(STANDIN, eval_freq=0)
-    cfg["features"] = {"type": "attention", "kwargs": {}}
-    with pytest.raises(ValueError, match="unknown features.type 'attention'"):
+    cfg["features"] = {"type": "nosuch", "kwargs": {}}
+    with pytest.raises(ValueError, match="unknown features.type 'nosuch'"):
         train(cfg, out_dir=tmp_path)
 
 

@@ -17,9 +17,16 @@ from crowdnav_mif.data.types import DT
 
 from .crowd import EpisodeCrowd, ReplayCrowd
 from .episode import EpisodeStats, make_crowd, make_forecast_source, validate_config
-from .forecast_cache import ForecastFrame, ForecastSpec
+from .forecast_cache import ForecastFrame, ForecastSpec, OracleSource
 from .observations import ObsContext, ObservationBuilder
-from .rewards import StepOutcome, compute_rewards, default_reward_config, forecast_intrusion
+from .rewards import (
+    StepOutcome,
+    check_reward_config,
+    compute_rewards,
+    default_reward_config,
+    forecast_intrusion,
+    prediction_intrusion,
+)
 from .world import PedMotion, World
 
 _FAR = 1.0e6  # [m] stand-in position of absent pedestrians in distance computations
@@ -147,6 +154,11 @@ class CrowdNavForumEnv(gym.Env):
         )
         self.builder = ObservationBuilder(obs_cfg)
         self.forecaster = make_forecast_source(obs_cfg, self.spec_f, self.crowd_source)
+        # rewards.prediction_source "oracle": the reward reads the true futures whatever the
+        # observation holds (the control that separates the reward's effect from the obs')
+        check_reward_config(c["rewards"])
+        self._reward_oracle = (OracleSource(self.spec_f)
+                               if c["rewards"]["prediction_source"] == "oracle" else None)
         self.observation_space = self.builder.space
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.world = World(forum.FLOOR, self.r_robot, self.r_ped, self.dt)
@@ -216,6 +228,8 @@ class CrowdNavForumEnv(gym.Env):
         if self.forecaster is not None:
             rng = np.random.default_rng(self.np_random.integers(2**63))
             self.forecaster.reset(ep, rng)
+        if self._reward_oracle is not None:
+            self._reward_oracle.reset(ep, self.np_random)
         self.stats = EpisodeStats(start)
         self.stats.add_gap(self._nearest_gap(0, start))
         obs = self._observe()
@@ -239,6 +253,8 @@ class CrowdNavForumEnv(gym.Env):
         obs = self._observe()
         if self.config["rewards"]["forecast_intrusion"] != 0.0 and self._last_forecast is not None:
             outcome.forecast_intrusion = self._forecast_intrusion(np.array((x1, y1)))
+        if self.config["rewards"]["prediction_intrusion"] != 0.0:
+            outcome.prediction_intrusion = self._prediction_intrusion(np.array((x1, y1)))
         rewards = compute_rewards(outcome, self.config["rewards"])
         terminated = outcome.success or outcome.collision
         truncated = not terminated and self.steps >= self.max_steps
@@ -410,6 +426,15 @@ class CrowdNavForumEnv(gym.Env):
             p, self.robot_vel, f.traj, f.prob, times, self.r_robot + self.r_ped,
             float(self.config["rewards"]["forecast_decay"]),
         )
+
+    def _prediction_intrusion(self, p: np.ndarray) -> float:
+        """CrowdNav++'s term from the observation's forecasts, or the oracle's (control)."""
+        f = self._last_forecast
+        if self._reward_oracle is not None:
+            f = self._reward_oracle.get(self.t - self.t % self.frame_skip, self._last_near)
+        if f is None:
+            return 0.0
+        return prediction_intrusion(p, f.traj, f.prob, self.r_robot + self.r_ped)
 
     def _sample_episode(self, length: int) -> tuple[EpisodeCrowd, np.ndarray, np.ndarray]:
         """Windows, then start/goal pairs until one is clear of pedestrians."""

@@ -11,6 +11,11 @@
 - ``forecast_intrusion``: the robot's constant-velocity path inside forecast pedestrian
   positions, ``sum_n,h p_n * decay^h * max(0, r_r + r_p - |x_r(h) - x_n(h)|)`` [m]
   (weight 0 by default: optional).
+- ``prediction_intrusion``: CrowdNav++'s prediction-aware penalty (Liu et al. 2023): the
+  robot's *current* position inside a pedestrian's *forecast* footprint at horizon point k
+  (1-based) costs ``2^-(k+1)``, times the trajectory's probability; the worst intrusion of
+  the step counts (:func:`prediction_intrusion`). Weight 0 by default; CrowdNav++ uses the
+  collision penalty (-20).
 - ``wall``: 1 when the robot touched a wall during the step (weight -0.1).
 """
 
@@ -41,6 +46,7 @@ class StepOutcome:
     dist_before: float
     dist_after: float
     forecast_intrusion: float = 0.0
+    prediction_intrusion: float = 0.0
 
 
 def default_reward_config() -> dict[str, Any]:
@@ -51,10 +57,14 @@ def default_reward_config() -> dict[str, Any]:
         "discomfort": -10.0,  # per m s of intrusion
         "progress": 1.0,  # per m toward the goal
         "forecast_intrusion": 0.0,  # per m of forecast overlap (0: off)
+        "prediction_intrusion": 0.0,  # x the worst 2^-(k+1) forecast intrusion (0: off)
         "wall": -0.1,
         "discomfort_distance": 0.25,  # [m] gap below which a pedestrian is intruded
         "progress_gamma": 1.0,  # gamma of the potential-based progress term
         "forecast_decay": 0.8,  # per horizon point, weight of later forecast points
+        # forecasts of the prediction_intrusion term: "observation" (the configured
+        # predictor's) | "oracle" (the replay's true future, whatever the observation holds)
+        "prediction_source": "observation",
     }
 
 
@@ -64,8 +74,19 @@ REWARD_TERMS: dict[str, Callable[[StepOutcome, dict[str, Any]], float]] = {
     "discomfort": lambda o, c: o.discomfort,
     "progress": lambda o, c: o.dist_before - c["progress_gamma"] * o.dist_after,
     "forecast_intrusion": lambda o, c: o.forecast_intrusion,
+    "prediction_intrusion": lambda o, c: o.prediction_intrusion,
     "wall": lambda o, c: float(o.wall),
 }
+
+
+PREDICTION_SOURCES = ("observation", "oracle")
+
+
+def check_reward_config(config: dict[str, Any]) -> None:
+    """Raise ``ValueError`` naming the key for an unknown ``prediction_source``."""
+    if config["prediction_source"] not in PREDICTION_SOURCES:
+        raise ValueError(f"env config 'rewards.prediction_source' must be one of "
+                         f"{PREDICTION_SOURCES}, got {config['prediction_source']!r}")
 
 
 def compute_rewards(outcome: StepOutcome, config: dict[str, Any]) -> dict[str, float]:
@@ -104,3 +125,30 @@ def forecast_intrusion(
     d = np.linalg.norm(traj - future, axis=-1)  # (k, N, H)
     overlap = np.maximum(contact - d, 0.0) * decay ** np.arange(len(times))
     return float((overlap.sum(-1) * prob).sum())
+
+
+def prediction_intrusion(
+    robot_pos: np.ndarray, traj: np.ndarray, prob: np.ndarray, contact: float
+) -> float:
+    """The worst probability-weighted intrusion of the robot into forecast footprints.
+
+    CrowdNav++'s form: horizon point k = 1..H (1-based) of trajectory n of pedestrian i is
+    intruded when ``|x_robot(t) - x^_{i,n}(t + k)| < contact``; its value is
+    ``p_{i,n} * 2^-(k+1)``, so an intrusion one point ahead (0.25 at p = 1) outweighs a later
+    one; the step's value is the maximum over i, n, k (0 without intrusion).
+
+    Args:
+        robot_pos: the robot's current position [m], (2,).
+        traj: forecast positions [m], (k, N, H, 2) (padding has probability 0).
+        prob: trajectory probabilities, (k, N).
+        contact: robot radius + pedestrian radius [m].
+
+    Returns:
+        The value in [0, 0.25].
+    """
+    if traj.size == 0:
+        return 0.0
+    d = np.linalg.norm(traj - np.asarray(robot_pos, np.float64), axis=-1)  # (k, N, H)
+    scale = 0.5 ** (np.arange(d.shape[-1]) + 2.0)  # 2^-(k+1) for k = 1..H
+    val = (d < contact) * scale * np.asarray(prob, np.float64)[..., None]
+    return float(val.max())

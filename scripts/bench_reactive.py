@@ -6,11 +6,12 @@ Usage::
     nice -n 10 .venv/bin/python scripts/bench_reactive.py yield --episodes 100 --density 3
 
 ``speed`` steps one env per setting ``pedestrians:predictor:density[:forecast_mode]`` under
-uniform random actions (resets included; forecast caches built before timing, as in
-``scripts/bench_env.py``). ``yield`` runs the straight-to-goal and the stay (zero action)
-robot on the same held-out episodes (seeds 0..N-1, test split) in both modes and reports
-success / collision rates and, in reactive mode, the share of episodes in which some
-pedestrian left its recorded path and the mean of the episode's largest deviation [m].
+uniform random actions or the straight-to-goal robot (resets included; forecast caches built
+before timing, as in ``scripts/bench_env.py``). ``yield`` runs the straight-to-goal and the
+stay (zero action) robot on the same held-out episodes (seeds 0..N-1, test split) in both
+modes and reports success / collision rates and, in reactive mode, the share of episodes in
+which some pedestrian left its recorded path and the mean of the episode's largest
+deviation [m].
 """
 
 from __future__ import annotations
@@ -37,14 +38,16 @@ def make(pedestrians: str, predictor: str, density: int, mode: str, days: list[s
     return gym.make("CrowdNavForum-v0", config=cfg)
 
 
-def run_steps(env: gym.Env, n: int, seed: int = 0) -> dict[str, float]:
-    """Step ``n`` times under random actions; steps/s including resets."""
+def run_steps(env: gym.Env, n: int, seed: int = 0, policy: Any = None) -> dict[str, float]:
+    """Step ``n`` times under random actions (or ``policy``); steps/s including resets."""
     actions = np.random.default_rng(seed).uniform(-1, 1, (n, 2)).astype(np.float32)
-    env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed)
     episodes = 0
     t0 = time.perf_counter()
     for a in actions:
-        _, _, term, trunc, _ = env.step(a)
+        if policy is not None:
+            a = policy.act(obs, env)
+        obs, _, term, trunc, _ = env.step(a)
         if term or trunc:
             episodes += 1
             env.reset()
@@ -58,6 +61,11 @@ def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
 
     torch.set_num_threads(1)  # the shared cores
     days = args.days.split(",") if args.days else None
+    policy = None
+    if args.policy == "straight":
+        from agents.baselines import StraightToGoal
+
+        policy = StraightToGoal()
     rows = []
     for spec in args.settings:
         peds, predictor, density, *rest = spec.split(":")
@@ -66,10 +74,11 @@ def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
         n = args.online_steps.get(predictor, args.steps) if online else args.steps
         env = make(peds, predictor, int(density), mode, days)
         build = env.unwrapped.prebuild_forecast_cache()
-        r = run_steps(env, n)
+        r = run_steps(env, n, policy=policy)
         kind = type(env.unwrapped.forecaster).__name__ if env.unwrapped.forecaster else "-"
         rows.append({"pedestrians": peds, "predictor": predictor, "density": f"x{density}",
-                     "forecasts": kind, "steps_per_s": round(r["steps_per_s"], 1),
+                     "forecasts": kind, "policy": args.policy,
+                     "steps_per_s": round(r["steps_per_s"], 1),
                      "steps": n, "episodes": r["episodes"], "cache_build_s": round(build, 1)})
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
         env.close()
@@ -130,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         "replay:mif-ilm:1", "reactive:mif-ilm:1", "reactive:mif-ilm:3", "reactive:mif-wlstm:1",
     ], help="pedestrians:predictor:density[:forecast_mode] entries")
     s.add_argument("--steps", type=int, default=5000, help="steps per setting")
+    s.add_argument("--policy", choices=("random", "straight"), default="random",
+                   help="uniform random actions or the straight-to-goal robot")
     s.add_argument("--online-steps", type=json.loads, default={"mif-ilm": 1000,
                    "mif-wlstm": 200}, metavar="JSON", help="steps of online MIF settings")
     y = sub.add_parser("yield", help="collisions and deviations, straight and stay")

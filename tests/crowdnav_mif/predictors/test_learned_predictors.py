@@ -88,7 +88,9 @@ def test_shipped_weights_load_by_name_with_cards():
     assert set(SHIPPED) <= set(cards)
     for name in SHIPPED:
         c = cards[name]
-        assert c["split"]["mode"] == "random" and len(c["days"]) == 13
+        # the project split shared with the env: no shipped model saw its test blocks
+        assert c["split"]["mode"] == "by-time" and len(c["days"]) == 13
+        assert c["split"]["test_every"] == 5 and c["split"]["block_s"] == 120.0
         assert c["metrics"]["val_loss"] > 0 and c["epochs"] >= 1 and c["seed"] == 0
     model = WLSTMModel.pretrained()
     assert len(set(model.cache_key()["stages"].values())) == 4

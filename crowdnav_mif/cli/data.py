@@ -102,7 +102,7 @@ def _load(args: argparse.Namespace) -> Any:
 
         return generate_day(seed=args.seed)
     root = paths.resolve_data_dir(args.data)
-    if not (root.is_file() or paths.data_configured(args.data)):
+    if not (root.exists() and not root.is_dir() or paths.data_configured(args.data)):
         raise CLIError(
             f"no Edinburgh track files (tracks.DDMon.txt) in {root}. "
             f"{paths.HOW_TO_GET_DATA} Or pass --synthetic."

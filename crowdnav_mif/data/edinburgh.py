@@ -10,6 +10,12 @@ x, y are image pixels, t the frame index. The parser reads one line at a time, c
 points itself (the Properties count is sometimes wrong) and never trusts the header blindly:
 the header count must match the number of trajectories found.
 
+Values are checked against the format's domain: frame indices are integers in
+``[0, MAX_FRAME]``, non-decreasing within a track; x, y lie on the 640 x 480 px image within
+``COORD_MARGIN_PX`` (a track centre a little outside the frame is tracker noise, x = 1e9 px
+is not a position). Only regular files are read (a FIFO or a device would block or never
+end); a UTF-8 byte-order mark is skipped.
+
 Strict mode raises :class:`~crowdnav_mif.data.types.DataFormatError` (``file:line: reason``)
 on the first malformed trajectory. Lenient mode skips malformed trajectories and counts them
 per kind in :attr:`ParsedDay.skipped`; file-level problems it can survive (header missing or
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,11 +35,22 @@ import numpy as np
 
 from crowdnav_mif.data.types import DataFormatError
 
-_HEADER_RE = re.compile(r"^%?\s*Total number of trajectories in file are\s+(\d+)\s*$")
+_HEADER_RE = re.compile(
+    r"^%?\s*Total\s+number\s+of\s+trajectories\s+in\s+file\s+are\s+(\d+)\s*$"
+)
+#: characters a TRACK body may hold besides numbers' digits: anything else is not a number
+_BAD_CHAR_RE = re.compile(r"[^0-9eE+\-.\s\[\];]")
+_NUMBER_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 _DAY_RE = re.compile(r"^tracks\.(.+)\.txt$")
 _RECORD_RE = re.compile(r"^(Properties|TRACK)\.([A-Za-z0-9_]+)\s*=\s*(.*)$")
 HEADER_FORMAT = "'% Total number of trajectories in file are N'"
 TRACK_FORMAT = "TRACK.Rk=[[x y t];...;[x y t]];"
+#: image size (width, height) [px]
+IMAGE_SIZE_PX: tuple[int, int] = (640, 480)
+#: [px] how far outside the image a target centre may lie (tracker noise at the border)
+COORD_MARGIN_PX: int = 16
+#: largest frame index accepted: about 55 h at 10 frames/s (the files reach about 4.7e5)
+MAX_FRAME: int = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -128,6 +146,8 @@ def parse_points(body: str, name: str) -> np.ndarray:
                 "wrong field count",
                 f"point {k} of TRACK.{name} has {len(row)} fields, expected 3 (x y t)",
             )
+    if _BAD_CHAR_RE.search(body):  # nan, inf, 1_000, non-ASCII digits: not the format
+        raise _non_numeric(rows, name)
     try:
         return np.array(rows, dtype=np.float64)
     except ValueError:
@@ -137,27 +157,23 @@ def parse_points(body: str, name: str) -> np.ndarray:
 def _non_numeric(rows: list[list[str]], name: str) -> _BadRecord:
     for k, row in enumerate(rows, start=1):
         for tok in row:
-            try:
-                v = float(tok)
-            except ValueError:
+            if not _NUMBER_RE.match(tok):
                 return _BadRecord(
                     "non-numeric field", f"non-numeric field '{tok}' at point {k} of TRACK.{name}"
-                )
-            if not np.isfinite(v):
-                return _BadRecord(
-                    "non-numeric field", f"non-finite field '{tok}' at point {k} of TRACK.{name}"
                 )
     return _BadRecord("non-numeric field", f"non-numeric field in TRACK.{name}")
 
 
 def make_raw_track(points: np.ndarray, name: str, line: int) -> RawTrack:
-    """Validate frame indices of parsed points and build a :class:`RawTrack`.
+    """Validate frame indices and coordinates of parsed points and build a :class:`RawTrack`.
 
     Raises:
-        _BadRecord: non-finite values, non-integer or decreasing frame indices.
+        _BadRecord: non-finite values, non-integer, decreasing or out-of-range frame
+            indices, coordinates off the image.
     """
     if not np.all(np.isfinite(points)):
         raise _BadRecord("non-numeric field", f"non-finite value in TRACK.{name}")
+    _check_ranges(points, name)
     t = points[:, 2]
     if np.any(t != np.round(t)):
         k = int(np.argmax(t != np.round(t))) + 1
@@ -175,9 +191,56 @@ def make_raw_track(points: np.ndarray, name: str, line: int) -> RawTrack:
     return RawTrack(name=name, line=line, frames=t.astype(np.int64), px=points[:, :2].copy())
 
 
+def _check_ranges(points: np.ndarray, name: str) -> None:
+    """Frames in ``[0, MAX_FRAME]`` and x, y on the image (within the margin)."""
+    t = points[:, 2]
+    bad = np.flatnonzero((t < 0) | (t > MAX_FRAME))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise _BadRecord(
+            "frame out of range",
+            f"frame index {t[k - 1]:g} out of range [0, {MAX_FRAME}] at point {k} of TRACK.{name}",
+        )
+    m = COORD_MARGIN_PX
+    hi = np.array(IMAGE_SIZE_PX, np.float64) + m
+    off = np.flatnonzero(np.any((points[:, :2] < -m) | (points[:, :2] > hi), axis=1))
+    if off.size:
+        k = int(off[0]) + 1
+        x, y = points[k - 1, 0], points[k - 1, 1]
+        raise _BadRecord(
+            "off the image",
+            f"point {k} of TRACK.{name} at ({x:g}, {y:g}) px is off the "
+            f"{IMAGE_SIZE_PX[0]} x {IMAGE_SIZE_PX[1]} px image (margin {m} px)",
+        )
+
+
+def require_regular_file(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it is a regular file (or a link to one), else :class:`DataFormatError`.
+
+    A FIFO, a device (``/dev/zero``) or a socket would block or never end when read.
+    """
+    p = Path(path)
+    try:
+        mode = os.stat(p).st_mode
+    except OSError as exc:
+        raise DataFormatError(p, 0, f"cannot read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        what = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "not a plain file")
+        raise DataFormatError(p, 0, f"not a regular file ({what}); track files must be "
+                              "regular files")
+    return p
+
+
 def iter_lines(path: Path) -> Iterator[tuple[int, str]]:
-    """Non-blank lines of ``path`` with their 1-based numbers, stripped, one at a time."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    """Non-blank lines of ``path`` with their 1-based numbers, stripped, one at a time.
+
+    The file must be regular (:func:`require_regular_file`); a UTF-8 byte-order mark is
+    skipped and undecodable bytes become U+FFFD (then rejected as non-numeric fields).
+    """
+    require_regular_file(path)
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
         for lineno, line in enumerate(fh, start=1):
             text = line.strip()
             if text:

@@ -21,7 +21,7 @@ import numpy as np
 from crowdnav_mif import forum, paths
 from crowdnav_mif.config import merge_config
 from crowdnav_mif.data.clean import default_clean_config, reject_reason
-from crowdnav_mif.data.edinburgh import day_label, parse_day
+from crowdnav_mif.data.edinburgh import day_label, parse_day, require_regular_file
 from crowdnav_mif.data.transform import (
     GapTooLongError,
     merge_repeated_frames,
@@ -81,12 +81,13 @@ def find_day_files(
 
     Raises:
         paths.DataNotFoundError: no track files, or a requested day is missing.
+        DataFormatError: a track file (or ``data`` itself) is not a regular file.
     """
     root = paths.resolve_data_dir(data)
-    if root.is_file():
-        files = [root]
+    if root.is_dir():
+        files = sorted(root.glob("tracks.*.txt"))
     else:
-        files = sorted(root.glob("tracks.*.txt")) if root.is_dir() else []
+        files = [root] if os.path.lexists(root) else []
     if not files:
         raise paths.DataNotFoundError(
             f"no Edinburgh track files (tracks.DDMon.txt) in {root}. {paths.HOW_TO_GET_DATA}"
@@ -101,7 +102,8 @@ def find_day_files(
                 f"(available: {', '.join(sorted(by_day, key=day_sort_key))})"
             )
         by_day = {d: by_day[d] for d in wanted}
-    return [by_day[d] for d in sorted(by_day, key=day_sort_key)]
+    # a FIFO or a link to a device would hang the digest and the parse
+    return [require_regular_file(by_day[d]) for d in sorted(by_day, key=day_sort_key)]
 
 
 def process_day(

@@ -11,11 +11,15 @@ DT: float = 0.1
 
 
 class DataFormatError(ValueError):
-    """Malformed track file. The message names the file, the line number and the reason."""
+    """Malformed track file. The message names the file, the line number and the reason.
+
+    ``line`` 0 marks a problem of the file as a whole (not a regular file, unreadable):
+    the message is then ``file: reason``.
+    """
 
     def __init__(self, path: str, line: int, reason: str) -> None:
         self.path, self.line, self.reason = str(path), int(line), reason
-        super().__init__(f"{path}:{line}: {reason}")
+        super().__init__(f"{path}:{line}: {reason}" if self.line > 0 else f"{path}: {reason}")
 
 
 @dataclass(frozen=True)

@@ -203,3 +203,79 @@ def test_real_files_parse_strictly(data_dir: Path) -> None:
             assert t.name == "R1" and t.line == 4 and len(t.frames) == 59
             np.testing.assert_array_equal(t.px[0], [593, 42])
             assert t.frames[0] == 95 and t.frames[-1] == 164
+
+
+# --- issue 15: out-of-range values, byte-order mark, non-regular files ----------------------
+
+OUT_OF_RANGE = [
+    ("negative frame", " TRACK.R2=[[1 2 -3];[4 5 -2]];\n",
+     "frame index -3 out of range [0, 2000000] at point 1 of TRACK.R2"),
+    ("frame 1e12", " TRACK.R2=[[1 2 1000000000000];[4 5 1000000000001]];\n",
+     "frame index 1e+12 out of range [0, 2000000] at point 1 of TRACK.R2"),
+    ("x = 1e9 px", " TRACK.R2=[[1 2 3];[1000000000 5 4]];\n",
+     "point 2 of TRACK.R2 at (1e+09, 5) px is off the 640 x 480 px image (margin 16 px)"),
+    ("track off the image", " TRACK.R2=[[2000 2 3];[2005 5 4]];\n",
+     "point 1 of TRACK.R2 at (2000, 2) px is off the 640 x 480 px image (margin 16 px)"),
+    ("y below the image", " TRACK.R2=[[20 497 3];[25 5 4]];\n",
+     "point 1 of TRACK.R2 at (20, 497) px is off the 640 x 480 px image (margin 16 px)"),
+    ("nan", " TRACK.R2=[[1 2 3];[nan 5 4]];\n", "non-numeric field 'nan' at point 2 of TRACK.R2"),
+    ("underscore", " TRACK.R2=[[1 2 3];[4 5 1_0]];\n",
+     "non-numeric field '1_0' at point 2 of TRACK.R2"),
+]
+
+
+@pytest.mark.parametrize(("label", "bad_line", "reason"), OUT_OF_RANGE,
+                         ids=[m[0] for m in OUT_OF_RANGE])
+def test_out_of_range_values_are_format_errors(
+    tmp_path: Path, label: str, bad_line: str, reason: str
+) -> None:
+    records = [track_text("R1", walk(3)), "Properties.R2=[2 0 0];\n" + bad_line]
+    f = write_day(tmp_path / "tracks.01Jan.txt", records)
+    with pytest.raises(DataFormatError, match=re.escape(f"{f}:6: {reason}")):
+        parse_day(f)
+
+
+def test_out_of_range_counted_under_own_reason_in_lenient_mode(tmp_path: Path) -> None:
+    records = [
+        track_text("R1", walk(3)),
+        track_text("R2", [(1, 2, -5), (2, 2, -4)]),
+        track_text("R3", [(10**9, 2, 5), (2, 2, 6)]),
+        track_text("R4", [(650, 490, 5), (-10, -12, 6)]),  # inside the 16 px margin: kept
+    ]
+    day = parse_day(write_day(tmp_path / "tracks.01Jan.txt", records), lenient=True)
+    assert [t.name for t in day.tracks] == ["R1", "R4"]
+    assert day.skipped == {"frame out of range": 1, "off the image": 1}
+
+
+def test_byte_order_mark_is_skipped(tmp_path: Path) -> None:
+    f = write_day(tmp_path / "tracks.01Jan.txt", [track_text("R1", walk(3))])
+    f.write_bytes(b"\xef\xbb\xbf" + f.read_bytes())
+    day = parse_day(f)
+    assert day.header_count == 1 and [t.name for t in day.tracks] == ["R1"]
+
+
+def test_fifo_is_rejected_without_blocking(tmp_path: Path) -> None:
+    import os
+
+    from crowdnav_mif.data import find_day_files, load_dataset
+
+    fifo = tmp_path / "tracks.01Jan.txt"
+    os.mkfifo(fifo)
+    msg = re.escape(f"{fifo}: not a regular file (a FIFO); track files must be regular files")
+    with pytest.raises(DataFormatError, match=msg):
+        parse_day(fifo)
+    with pytest.raises(DataFormatError, match=msg):
+        find_day_files(tmp_path)
+    with pytest.raises(DataFormatError, match=msg):
+        load_dataset(tmp_path)  # the cache digest would read the FIFO first
+
+
+def test_symlink_to_device_is_rejected(tmp_path: Path) -> None:
+    from crowdnav_mif.cli import main
+
+    link = tmp_path / "tracks.02Jan.txt"
+    link.symlink_to("/dev/zero")
+    with pytest.raises(DataFormatError, match=re.escape(f"{link}: not a regular file (a device)")):
+        parse_day(link)
+    assert main(["data", "info", "--data", str(tmp_path)]) == 1
+    assert main(["data", "info", "--data", str(link)]) == 1

@@ -177,6 +177,24 @@ def run_episodes(
     return [run_episode(env, policy, s, i < record_trajectories) for i, s in enumerate(it)]
 
 
+def require_training_data(path: str | Path, meta: Mapping[str, Any],
+                          env_cfg: Mapping[str, Any]) -> None:
+    """Raise when an Edinburgh-trained forum model would meet the synthetic crowd."""
+    from crowdnav_mif import paths
+
+    if not str(meta["config"].get("env_id", "")).startswith("CrowdNavForum"):
+        return
+    if meta.get("data_source", "edinburgh") != "edinburgh":
+        return
+    data = env_cfg.get("data")
+    if not (paths.data_requested(data) or paths.data_configured(data)):
+        raise paths.DataNotFoundError(
+            f"{path} was trained on the Edinburgh data, but no data directory is configured "
+            f"(none at {paths.resolve_data_dir(data)}); set ${paths.DATA_ENV} rather than "
+            "evaluate it on the synthetic crowd"
+        )
+
+
 def episode_seeds(n: int, start: int = 0) -> list[int]:
     """The benchmark's fixed episode seeds ``start ... start + n - 1``."""
     return list(range(int(start), int(start) + int(n)))
@@ -194,8 +212,15 @@ def evaluate_model(
     leave torch's setting) is 1 by default: batch-1 inference gains nothing from more
     threads and slows down several-fold on a busy machine.
 
+    A model trained on the Edinburgh data (its metadata's ``data_source``; models saved
+    before it was recorded count as Edinburgh-trained when their env is the forum env) is
+    never evaluated on the synthetic crowd: without a data directory it is an error.
+
     Returns:
-        (records, metadata of the model).
+        (records, metadata of the model plus ``eval_data_source``: the crowd evaluated on).
+
+    Raises:
+        DataNotFoundError: the model needs the real data and none is configured.
     """
     import torch
 
@@ -206,8 +231,10 @@ def evaluate_model(
         torch.set_num_threads(int(torch_threads))
     model, meta = load_model(path)
     cfg = meta["config"]
-    env = make_env(cfg["env_id"], heldout_env_config(cfg, **dict(env_overrides or {})),
-                   **obs_options(cfg))
+    env_cfg = heldout_env_config(cfg, **dict(env_overrides or {}))
+    require_training_data(path, meta, env_cfg)
+    env = make_env(cfg["env_id"], env_cfg, **obs_options(cfg))
+    meta = {**meta, "eval_data_source": getattr(env.unwrapped, "data_source", None)}
     try:
         policy = SB3Policy(model, name=str(cfg.get("name", "ppo")))
         records = run_episodes(env, policy, episode_seeds(n_episodes, seed_start),

@@ -4,20 +4,31 @@ One run directory per (setup, density, seed)::
 
     <out>/<name>-d<density>-s<seed>/
         config.json              resolved config (what `--resume` continues)
-        checkpoints/ckpt_<N>_steps.zip   CheckpointCallback; resume picks the newest
+        checkpoints/ckpt_<N>_steps.zip   every checkpoint_freq steps and on Ctrl-C / SIGTERM
         eval/evaluations.npz     EvalCallback curve on held-out episodes (fixed seeds)
         best/best_model.zip      best held-out mean return (stamped with metadata)
         final.zip                last weights (stamped with metadata)
         tb/                      TensorBoard logs
+
+Every artefact is written atomically (a temp file renamed into place), so a kill during a
+save leaves the previous file, never a half-written one. ``resume`` loads the newest
+checkpoint that loads, warning about each newer one that does not, and says what it
+resumed from (or that there was nothing).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
+import os
 import re
+import signal
+import sys
 import time
 import warnings
+import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -29,6 +40,7 @@ import numpy as np
 
 from agents.artifact import build_metadata, stamp_model
 from agents.config import eval_env_config, obs_options, run_name
+from crowdnav_mif.io import atomic_write
 
 
 class EpisodeSeeds(gym.Wrapper):
@@ -111,6 +123,8 @@ class TrainResult:
         wall_s: wall time of this call [s].
         steps_per_s: env steps per second of this call (rollouts + updates).
         curve: the EvalCallback curve: [{timesteps, mean_return, success_rate, ...}, ...].
+        resumed_from: the checkpoint training continued from, or None.
+        notes: what resuming did (resumed from, nothing to resume, invalid files skipped).
     """
 
     run_dir: Path
@@ -120,6 +134,60 @@ class TrainResult:
     wall_s: float
     steps_per_s: float
     curve: list[dict[str, float]] = field(default_factory=list)
+    resumed_from: Path | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped by Ctrl-C or SIGTERM after saving a checkpoint (``checkpoint``)."""
+
+    def __init__(self, checkpoint: Path, timesteps: int) -> None:
+        super().__init__(f"interrupted at {timesteps} steps; checkpoint saved to {checkpoint} "
+                         "(continue with --resume)")
+        self.checkpoint, self.timesteps = checkpoint, timesteps
+
+
+def save_model_atomic(model: Any, path: str | Path) -> Path:
+    """``model.save`` into memory, then an atomic write of ``path`` (never half-written)."""
+    buf = io.BytesIO()
+    model.save(buf)
+    with atomic_write(path) as fh:
+        fh.write(buf.getvalue())
+    return Path(path)
+
+
+def checkpoint_path(run_dir: Path, timesteps: int) -> Path:
+    """``run_dir/checkpoints/ckpt_<timesteps>_steps.zip``."""
+    return Path(run_dir) / "checkpoints" / f"ckpt_{int(timesteps)}_steps.zip"
+
+
+def _atomic_callbacks():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AtomicCheckpoint(BaseCallback):
+        """SB3's CheckpointCallback, but each zip is written atomically."""
+
+        def __init__(self, save_freq: int, run_dir: Path) -> None:
+            super().__init__()
+            self.save_freq, self.run_dir = save_freq, run_dir
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq == 0:
+                save_model_atomic(self.model, checkpoint_path(self.run_dir, self.num_timesteps))
+            return True
+
+    class SaveBest(BaseCallback):
+        """``callback_on_new_best``: the best model, written atomically."""
+
+        def __init__(self, path: Path) -> None:
+            super().__init__()
+            self.path = path
+
+        def _on_step(self) -> bool:
+            save_model_atomic(self.model, self.path)
+            return True
+
+    return AtomicCheckpoint, SaveBest
 
 
 def _vec_env(config: Mapping[str, Any]):
@@ -136,11 +204,13 @@ def _vec_env(config: Mapping[str, Any]):
     return make_vec_env(env_fn, n_envs=n, seed=int(config["seed"]), vec_env_cls=cls)
 
 
-def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start: int = 0):
+def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start: int = 0,
+                   notes: list[str] | None = None):
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    notes = notes if notes is not None else []
     tr = config["train"]
     seeds = range(int(tr["eval_seed"]), int(tr["eval_seed"]) + int(tr["n_eval_episodes"]))
     inner = make_env(config["env_id"], eval_env_config(config), seeds=list(seeds),
@@ -148,20 +218,26 @@ def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start
     eval_vec = DummyVecEnv([lambda: Monitor(inner)])
     freq = max(int(tr["eval_freq"]) // int(tr["n_envs"]), 1)
 
+    npz = run_dir / "eval" / "evaluations.npz"
+    part = run_dir / "eval" / ".part"  # SB3 writes <part>/evaluations.npz, renamed onto npz
+
     class HeldOutEval(EvalCallback):
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
                 inner.rewind()
-            return super()._on_step()
+            ok = super()._on_step()
+            if (part / "evaluations.npz").is_file():
+                os.replace(part / "evaluations.npz", npz)
+            return ok
 
+    _, save_best = _atomic_callbacks()
     cb = HeldOutEval(
         eval_vec, n_eval_episodes=int(tr["n_eval_episodes"]), eval_freq=freq,
-        best_model_save_path=str(run_dir / "best"), log_path=str(run_dir / "eval"),
-        deterministic=True, verbose=0,
+        callback_on_new_best=save_best(run_dir / "best" / "best_model.zip"),
+        log_path=str(part), deterministic=True, verbose=0,
     )
-    npz = run_dir / "eval" / "evaluations.npz"
-    if resume and npz.is_file():  # keep the curve across interruptions
-        d = np.load(npz)
+    d = _resumed_curve(npz, notes) if resume and npz.is_file() else None
+    if d is not None:  # keep the curve across interruptions
         keep = [i for i, t in enumerate(d["timesteps"]) if int(t) <= start]  # after the ckpt
         cb.evaluations_timesteps = [int(d["timesteps"][i]) for i in keep]
         cb.evaluations_results = [list(d["results"][i]) for i in keep]
@@ -173,28 +249,82 @@ def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start
     return cb
 
 
+def load_evaluations(npz: Path) -> dict[str, np.ndarray]:
+    """The arrays of an EvalCallback ``evaluations.npz``; ValueError naming the file if bad."""
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            d = {k: np.asarray(z[k]) for k in z.files}
+        n = len(d["timesteps"])
+        for key in ("results", "ep_lengths") + (("successes",) if "successes" in d else ()):
+            if len(d[key]) != n:
+                raise ValueError(f"'{key}' has {len(d[key])} rows for {n} timesteps")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"unreadable evaluations file {npz}: {type(exc).__name__}: {exc}") \
+            from None
+    return d
+
+
+def _resumed_curve(npz: Path, notes: list[str]) -> dict[str, np.ndarray] | None:
+    """The saved curve, or None (with a note) when the file is unreadable: moved aside."""
+    try:
+        return load_evaluations(npz)
+    except ValueError as exc:
+        aside = npz.with_name(f"{npz.name}.corrupt-{int(time.time())}")
+        os.replace(npz, aside)
+        notes.append(f"warning: {exc}; moved to {aside.name}, the learning curve restarts")
+        return None
+
+
+def checkpoints(run_dir: Path) -> list[Path]:
+    """The checkpoints in ``run_dir/checkpoints``, most steps first."""
+    found = []
+    for p in (Path(run_dir) / "checkpoints").glob("ckpt_*_steps.zip"):
+        m = re.search(r"_(\d+)_steps\.zip$", p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return [p for _, p in sorted(found, reverse=True)]
+
+
 def latest_checkpoint(run_dir: Path) -> Path | None:
     """The checkpoint with the most steps in ``run_dir/checkpoints``, or None."""
-    best: tuple[int, Path] | None = None
-    for p in (run_dir / "checkpoints").glob("ckpt_*_steps.zip"):
-        m = re.search(r"_(\d+)_steps\.zip$", p.name)
-        if m and (best is None or int(m.group(1)) > best[0]):
-            best = (int(m.group(1)), p)
-    return best[1] if best else None
+    found = checkpoints(run_dir)
+    return found[0] if found else None
 
 
-def _build_model(config: Mapping[str, Any], env: Any, run_dir: Path, resume: bool):
+def _resume_model(config: Mapping[str, Any], env: Any, run_dir: Path, tb: str | None,
+                  notes: list[str]) -> tuple[Any, Path | None]:
+    """The newest checkpoint that loads (each newer one that does not gets a warning)."""
     from stable_baselines3 import PPO
 
+    for ckpt in checkpoints(run_dir):
+        try:
+            model = PPO.load(str(ckpt), env=env, device=config["ppo"]["device"],
+                             tensorboard_log=tb)
+        except Exception as exc:  # noqa: BLE001  (a torn zip raises anything from zipfile to torch)
+            notes.append(f"warning: skipping invalid checkpoint {ckpt}: "
+                         f"{type(exc).__name__}: {exc}")
+            continue
+        notes.append(f"resumed from {ckpt} ({int(model.num_timesteps)} steps)")
+        return model, ckpt
+    had = "no valid checkpoint" if checkpoints(run_dir) else "no checkpoint"
+    notes.append(f"--resume: {had} in {run_dir / 'checkpoints'}; starting from 0 steps")
+    return None, None
+
+
+def _build_model(config: Mapping[str, Any], env: Any, run_dir: Path, resume: bool,
+                 notes: list[str] | None = None) -> tuple[Any, Path | None]:
+    from stable_baselines3 import PPO
+
+    notes = notes if notes is not None else []
     tb = str(run_dir / "tb") if config["train"]["tensorboard"] else None
-    ckpt = latest_checkpoint(run_dir) if resume else None
-    if ckpt is not None:
-        model = PPO.load(str(ckpt), env=env, device=config["ppo"]["device"], tensorboard_log=tb)
-        return model, True
+    if resume:
+        model, ckpt = _resume_model(config, env, run_dir, tb, notes)
+        if model is not None:
+            return model, ckpt
     kw = dict(config["ppo"])
     policy = kw.pop("policy")
     kw["policy_kwargs"] = {**kw.get("policy_kwargs", {}), **_extractor_kwargs(config)}
-    return PPO(policy, env, seed=int(config["seed"]), tensorboard_log=tb, verbose=0, **kw), False
+    return PPO(policy, env, seed=int(config["seed"]), tensorboard_log=tb, verbose=0, **kw), None
 
 
 def _extractor_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
@@ -214,7 +344,7 @@ def read_curve(run_dir: Path) -> list[dict[str, float]]:
     npz = Path(run_dir) / "eval" / "evaluations.npz"
     if not npz.is_file():
         return []
-    d = np.load(npz)
+    d = load_evaluations(npz)
     out = []
     for i, t in enumerate(d["timesteps"]):
         row = {
@@ -230,57 +360,80 @@ def read_curve(run_dir: Path) -> list[dict[str, float]]:
 
 def train(
     config: Mapping[str, Any], out_dir: str | Path = "runs", resume: bool = False,
-    callback: Callable[..., Any] | None = None,
+    callback: Callable[..., Any] | None = None, log: Callable[[str], None] | None = None,
 ) -> TrainResult:
     """Train PPO for ``config["train"]["total_timesteps"]`` env steps (resumable).
 
     Args:
         config: a resolved agent config (:func:`agents.config.load_agent_config`).
         out_dir: parent of the run directory.
-        resume: continue from the newest checkpoint of the same run directory if any; the
-            step budget counts the steps already done.
+        resume: continue from the newest valid checkpoint of the same run directory if any
+            (newer invalid ones are skipped with a warning); the step budget counts the
+            steps already done.
         callback: an extra SB3 callback.
+        log: where resume notes go as they happen (default: stderr).
 
     Returns:
         A :class:`TrainResult`; the final and best models carry their metadata.
+
+    Raises:
+        TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the steps done was saved.
     """
     import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback
 
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     torch.set_num_threads(int(config["train"]["torch_threads"]))
     run_dir = Path(out_dir) / run_name(config)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps(config, indent=2, default=str) + "\n")
+    with atomic_write(run_dir / "config.json", "w") as fh:
+        fh.write(json.dumps(config, indent=2, default=str) + "\n")
     tr = config["train"]
+    notes: list[str] = []
     env = _vec_env(config)
+    data_source = _data_source(env)
+    interrupted = False
     try:
-        model, resumed = _build_model(config, env, run_dir, resume)
-        callbacks: list[Any] = [CheckpointCallback(
-            save_freq=max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1),
-            save_path=str(run_dir / "checkpoints"), name_prefix="ckpt",
-        )]
+        model, ckpt = _build_model(config, env, run_dir, resume, notes)
+        checkpoint_cls, _ = _atomic_callbacks()
+        callbacks: list[Any] = [checkpoint_cls(
+            max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir)]
         if int(tr["eval_freq"]) > 0:
-            callbacks.append(_eval_callback(config, run_dir, resumed, int(model.num_timesteps)))
+            callbacks.append(_eval_callback(config, run_dir, ckpt is not None,
+                                            int(model.num_timesteps), notes))
+        for note in notes:
+            log(note)
         if callback is not None:
             callbacks.append(callback)
         start_steps = int(model.num_timesteps)
         remaining = max(int(tr["total_timesteps"]) - start_steps, 0)
         t0 = time.perf_counter()
         if remaining:
-            with warnings.catch_warnings():  # Subproc training vs Dummy eval env: intended
-                warnings.filterwarnings("ignore", "Training and eval env are not of the same")
-                model.learn(
-                    remaining, callback=callbacks, progress_bar=bool(tr["progress_bar"]),
-                    reset_num_timesteps=not resumed, tb_log_name="PPO",
-                )
+            try:
+                with warnings.catch_warnings(), _sigterm_as_interrupt():
+                    # Subproc training vs Dummy eval env: intended
+                    warnings.filterwarnings("ignore", "Training and eval env are not of the same")
+                    model.learn(
+                        remaining, callback=callbacks, progress_bar=bool(tr["progress_bar"]),
+                        reset_num_timesteps=ckpt is None, tb_log_name="PPO",
+                    )
+            except KeyboardInterrupt:
+                interrupted = True
+                saved = save_model_atomic(model, checkpoint_path(run_dir,
+                                                                 model.num_timesteps))
+                raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
         wall = time.perf_counter() - t0
     finally:
-        env.close()
+        if interrupted:  # workers may have died with the Ctrl-C: closing must not hide it
+            with contextlib.suppress(Exception):
+                env.close()
+        else:
+            env.close()
     done = int(model.num_timesteps) - start_steps
     final = run_dir / "final.zip"
-    model.save(str(final))
+    save_model_atomic(model, final)
     curve = read_curve(run_dir)
-    meta = build_metadata(config, timesteps=int(model.num_timesteps), wall_s=wall, curve=curve)
+    meta = build_metadata(config, timesteps=int(model.num_timesteps), wall_s=wall, curve=curve,
+                          data_source=data_source)
     stamp_model(final, meta)
     best = run_dir / "best" / "best_model.zip"
     if best.is_file():
@@ -288,8 +441,35 @@ def train(
         stamp_model(best, {**meta, "selected": "best held-out mean return", "selected_at": at})
     return TrainResult(
         run_dir, final, best if best.is_file() else None, int(model.num_timesteps), wall,
-        done / wall if wall > 0 else float("nan"), curve,
+        done / wall if wall > 0 else float("nan"), curve, ckpt, notes,
     )
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt (so it checkpoints like Ctrl-C); main thread only."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _data_source(env: Any) -> str | None:
+    """The crowd the training envs replayed ("edinburgh" | "synthetic"), None if not a forum env."""
+    try:
+        return env.get_attr("data_source")[0] if env.has_attr("data_source") else None
+    except Exception:  # noqa: BLE001  (workers already gone)
+        return None
 
 
 def judge_convergence(

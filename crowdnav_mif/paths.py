@@ -35,6 +35,15 @@ def resolve_data_dir(data: str | os.PathLike[str] | None = None) -> Path:
     return default_data_dir()
 
 
+def data_requested(data: str | os.PathLike[str] | None = None) -> bool:
+    """Whether a data directory was asked for (``data`` or ``$CROWDNAV_MIF_DATA``).
+
+    A directory that was asked for must hold track files: callers raise rather than fall
+    back to the synthetic crowd. Only the per-user default may be silently absent.
+    """
+    return bool(data) or bool(os.environ.get(DATA_ENV))
+
+
 def data_configured(data: str | os.PathLike[str] | None = None) -> bool:
     """Whether real track files are available (else callers fall back to the synthetic crowd)."""
     d = resolve_data_dir(data)

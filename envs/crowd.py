@@ -190,8 +190,15 @@ class ReplayCrowd:
     ) -> list[tuple[int, int]]:
         """``n_windows`` (day index, t0) pairs drawn uniformly over all candidate starts.
 
-        Windows of the same day are redrawn (up to 20 times) until their starts are at least
-        ``separation`` steps apart, so an overlay does not replay a pedestrian twice.
+        Windows of one day never share a pedestrian: a start is allowed when it is at least
+        ``separation`` steps (the episode length) from every window already drawn on that
+        day and no track replayed by such a window also overlaps ``[t0, t0 + separation)``.
+        Each window is drawn uniformly over the allowed starts (a few rejection draws, then
+        an exact draw over the allowed set).
+
+        Raises:
+            ValueError: the split has no pedestrians, or fewer allowed starts remain than
+                windows asked for (density too high for the data).
         """
         cands = self.candidates(stride, min_peds)
         sizes = np.array([len(c) for c in cands], np.int64)
@@ -203,14 +210,47 @@ class ReplayCrowd:
         cum = np.cumsum(sizes)
         out: list[tuple[int, int]] = []
         for _ in range(n_windows):
-            for _ in range(20):  # overlaid windows of one day must not share pedestrians
+            for _ in range(20):  # usually the first draw is free: keep the cheap path
                 p = int(rng.integers(0, cum[-1]))
                 d = int(np.searchsorted(cum, p, side="right"))
                 t0 = int(cands[d][p - (cum[d] - sizes[d])])
-                if all(d != d2 or abs(t0 - t2) >= separation for d2, t2 in out):
+                if not self._conflicts(d, np.array([t0]), out, separation)[0]:
                     break
+            else:
+                d, t0 = self._draw_allowed(rng, cands, out, separation, n_windows)
             out.append((d, t0))
         return out
+
+    def _conflicts(self, d: int, t0: np.ndarray, placed: list[tuple[int, int]],
+                   separation: int) -> np.ndarray:
+        """Which starts ``t0`` of day ``d`` would share time or a pedestrian with ``placed``."""
+        bad = np.zeros(len(t0), bool)
+        day, members = self.days[d], self._members[d]
+        for d2, t2 in placed:
+            if d2 != d:
+                continue
+            bad |= np.abs(t0 - t2) < separation
+            used = members[(day.start[members] < t2 + separation) & (day.end[members] > t2)]
+            for a, b in zip(day.start[used].tolist(), day.end[used].tolist(), strict=True):
+                bad |= (t0 < b) & (t0 + separation > a)  # that track overlaps this window
+        return bad
+
+    def _draw_allowed(self, rng: np.random.Generator, cands: list[np.ndarray],
+                      placed: list[tuple[int, int]], separation: int,
+                      n_windows: int) -> tuple[int, int]:
+        """One start drawn uniformly over all allowed starts of all days."""
+        allowed = [c[~self._conflicts(d, c, placed, separation)] for d, c in enumerate(cands)]
+        sizes = np.array([len(a) for a in allowed], np.int64)
+        if sizes.sum() == 0:
+            raise ValueError(
+                f"cannot replay {n_windows} windows of {separation} steps without replaying "
+                f"a pedestrian twice: the {self.split!r} split has room for {len(placed)} "
+                "(lower 'density' or 'min_peds', or use more days)"
+            )
+        cum = np.cumsum(sizes)
+        p = int(rng.integers(0, cum[-1]))
+        d = int(np.searchsorted(cum, p, side="right"))
+        return d, int(allowed[d][p - (cum[d] - sizes[d])])
 
     def episode(self, windows: list[tuple[int, int]], length: int) -> EpisodeCrowd:
         """Dense arrays for the given windows over ``length`` steps from each t0."""

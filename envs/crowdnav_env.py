@@ -110,9 +110,12 @@ class CrowdNavForumEnv(gym.Env):
 
     ## Arguments
     ``gym.make("CrowdNavForum-v0", config={...}, render_mode=None)``; keys in
-    :meth:`default_config` (unknown keys raise ``ConfigError`` naming them). ``crowd`` is
-    ``"replay"`` (real data; the synthetic crowd when no data directory is configured),
-    ``"synthetic"``, or a :class:`envs.crowd.ReplayCrowd` built from any tracks.
+    :meth:`default_config` (unknown keys raise ``ConfigError`` naming them; numeric values
+    are checked finite and in range). ``crowd`` is ``"replay"`` (real data: a data
+    directory asked for by ``data`` or ``$CROWDNAV_MIF_DATA`` must hold track files; the
+    synthetic crowd only when none is asked for or found), ``"synthetic"``, or a
+    :class:`envs.crowd.ReplayCrowd` built from any tracks. ``env.data_source`` and the
+    reset ``info["data_source"]`` say which crowd is replayed.
 
     ## Version History
     - v0: initial version.
@@ -133,6 +136,7 @@ class CrowdNavForumEnv(gym.Env):
         self.render_mode = render_mode
         c = self.config
         self.crowd_source = crowd if isinstance(crowd, ReplayCrowd) else make_crowd(c, crowd)
+        self.data_source = self.crowd_source.source  # "edinburgh" | "synthetic", in reset info
         self.dt, self.frame_skip = float(c["dt"]), int(c["frame_skip"])
         self.dt_action = self.dt * self.frame_skip
         self.v_max, self.w_max = float(c["v_max"]), float(c["w_max"])
@@ -219,7 +223,7 @@ class CrowdNavForumEnv(gym.Env):
         self.stats = EpisodeStats(start)
         self.stats.add_gap(self._nearest_gap(0, start))
         obs = self._observe()
-        return obs, {}
+        return obs, {"data_source": self.data_source}
 
     def step(
         self, action: np.ndarray

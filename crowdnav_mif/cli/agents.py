@@ -78,8 +78,10 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    import sys
+
     from agents.config import load_agent_config
-    from agents.train import train
+    from agents.train import TrainingInterrupted, train
 
     assign = list(args.assign)
     for key, val in (("seed", args.seed), ("env.density", args.density),
@@ -89,11 +91,17 @@ def _train(args: argparse.Namespace) -> int:
     if args.no_progress or args.json:
         assign.append("train.progress_bar=false")
     cfg = load_agent_config(args.config, assignments=assign)
-    res = train(cfg, out_dir=args.out, resume=args.resume)
+    try:
+        res = train(cfg, out_dir=args.out, resume=args.resume)
+    except TrainingInterrupted as exc:
+        print(f"crowdnav-mif train: {exc}", file=sys.stderr)
+        return 130
     doc = {"run_dir": str(res.run_dir), "final_model": str(res.final_model),
            "best_model": str(res.best_model) if res.best_model else None,
            "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1),
-           "steps_per_s": round(res.steps_per_s, 1), "curve": res.curve}
+           "steps_per_s": round(res.steps_per_s, 1), "curve": res.curve,
+           "resumed_from": str(res.resumed_from) if res.resumed_from else None,
+           "notes": res.notes}
     if args.json:
         emit_json(doc)
         return 0
@@ -121,13 +129,15 @@ def _evaluate(args: argparse.Namespace) -> int:
         _write_csv(Path(args.csv), rows)
     if args.json:
         emit_json({"model": args.model, "git_revision": meta.get("git_revision"),
-                   "seed": meta.get("seed"), "summary": summary_row(summary)})
+                   "seed": meta.get("seed"), "data_source": meta.get("eval_data_source"),
+                   "trained_on": meta.get("data_source"), "summary": summary_row(summary)})
         return 0
     table = [{"metric": k, "value [95% CI]": e.fmt(percent=k in ("success", "collision",
                                                                   "timeout")), "n": e.n}
              for k, e in summary.items()]
     print(f"{args.model}: {len(rows)} episodes (seeds {args.seed_start}.."
-          f"{args.seed_start + len(rows) - 1}), trained at git {meta.get('git_revision')}")
+          f"{args.seed_start + len(rows) - 1}), trained at git {meta.get('git_revision')}; "
+          f"crowd: {meta.get('eval_data_source') or 'n/a'}")
     print(markdown_table(table))
     return 0
 

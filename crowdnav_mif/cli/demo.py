@@ -64,7 +64,7 @@ def _data_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, An
     from crowdnav_mif.data.plot import plot_dataset
 
     t0 = time.perf_counter()
-    real = paths.data_configured(args.data)
+    real = paths.data_requested(args.data) or paths.data_configured(args.data)
     _say("== 1. forum crowd: " + (f"real Edinburgh days from {paths.resolve_data_dir(args.data)}"
          if real else "synthetic forum crowd (no data directory configured)"), quiet)
     ds = load_forum(args.data, seed=args.seed)

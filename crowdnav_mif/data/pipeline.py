@@ -193,13 +193,17 @@ def load_dataset(
 
 
 def load_forum(data: str | os.PathLike[str] | None = None, seed: int = 0) -> Dataset:
-    """Real days when a data directory is configured, else the synthetic default day.
+    """Real days when a data directory is asked for or found, else the synthetic default day.
 
     Args:
         data: data directory (see :func:`load_dataset`).
         seed: seed of the synthetic day (unused for real data).
+
+    Raises:
+        paths.DataNotFoundError: ``data`` or ``$CROWDNAV_MIF_DATA`` names a directory
+            without track files (asked-for data is never replaced by the synthetic day).
     """
-    if paths.data_configured(data):
+    if paths.data_requested(data) or paths.data_configured(data):
         return load_dataset(data)
     from crowdnav_mif.data.synthetic import generate_day
 

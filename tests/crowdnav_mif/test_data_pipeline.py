@@ -119,12 +119,21 @@ def test_all_real_days_cached(data_dir: Path) -> None:
     assert 2 <= np.cumsum(occupancy).max() <= 30
 
 
-def test_load_forum_real_or_synthetic(tmp_path: Path) -> None:
+def test_load_forum_real_or_synthetic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from crowdnav_mif.data import load_forum
+    from crowdnav_mif.paths import DataNotFoundError
 
     (tmp_path / "real").mkdir()
     make_day(tmp_path / "real" / "tracks.03Mar.txt")
     assert load_forum(tmp_path / "real").source == "edinburgh"
+    # asked-for data is required: never silently the synthetic day
+    with pytest.raises(DataNotFoundError, match=f"no Edinburgh track files .* in {tmp_path}"):
+        load_forum(tmp_path / "nothing", seed=1)
+    monkeypatch.setenv("CROWDNAV_MIF_DATA", str(tmp_path / "nothing"))
+    with pytest.raises(DataNotFoundError, match="nothing"):
+        load_forum(None, seed=1)
     pytest.importorskip("crowdnav_mif.data.synthetic")
-    syn = load_forum(tmp_path / "nothing", seed=1)
+    monkeypatch.delenv("CROWDNAV_MIF_DATA")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))  # no default directory either
+    syn = load_forum(None, seed=1)
     assert syn.source == "synthetic" and syn.tracks and syn.dt == 0.1

@@ -147,7 +147,79 @@ def load_agent_config(
         user = deep_update(user, overrides)
     for a in assignments:
         set_dotted(user, a)
-    return merge_config(default_config(), user, where="agent config")
+    cfg = merge_config(default_config(), user, where="agent config")
+    validate_agent_config(cfg)
+    return cfg
+
+
+#: numeric keys of the agent config: (integer?, low, high, low allowed)
+_NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
+    "seed": (True, 0, 2**32 - 1, True),
+    "ppo.learning_rate": (False, 0.0, 1.0, False),
+    "ppo.n_steps": (True, 1, 10**6, True),
+    "ppo.batch_size": (True, 1, 10**7, True),
+    "ppo.n_epochs": (True, 1, 1000, True),
+    "ppo.gamma": (False, 0.0, 1.0, False),
+    "ppo.gae_lambda": (False, 0.0, 1.0, True),
+    "ppo.clip_range": (False, 0.0, 10.0, False),
+    "ppo.ent_coef": (False, 0.0, 10.0, True),
+    "ppo.vf_coef": (False, 0.0, 100.0, True),
+    "ppo.max_grad_norm": (False, 0.0, 1e6, False),
+    "train.total_timesteps": (True, 0, 10**10, True),
+    "train.n_envs": (True, 1, 256, True),
+    "train.torch_threads": (True, 1, 256, True),
+    "train.checkpoint_freq": (True, 1, 10**10, True),
+    "train.eval_freq": (True, 0, 10**10, True),
+    "train.n_eval_episodes": (True, 1, 10**5, True),
+    "train.eval_seed": (True, 0, 2**32 - 1, True),
+}
+
+
+def validate_agent_config(cfg: Mapping[str, Any]) -> None:
+    """Check values of a merged agent config; errors name the key and the reason.
+
+    Numbers must be finite and in range, switches booleans, names strings. The ``env``
+    sub-config stays open here (its keys belong to the env); :func:`validate_env_configs`
+    checks it in the parent before any worker process starts.
+    """
+    from envs.episode import check_int, check_real
+
+    for key, (integer, lo, hi, lo_ok) in _NUMBERS.items():
+        node: Any = cfg
+        for part in key.split("."):
+            node = node[part]
+        if integer:
+            check_int(key, node, int(lo), int(hi), "an absurd value", where="agent config")
+        else:
+            check_real(key, node, lo, hi, lo_ok, "an absurd value", where="agent config")
+    for key in ("train.progress_bar", "train.tensorboard", "goal_frame"):
+        node = cfg
+        for part in key.split("."):
+            node = node[part]
+        if not isinstance(node, bool):
+            raise ConfigError(f"agent config '{key}' must be true or false, got {node!r}")
+    if cfg["train"]["vec_env"] not in ("subproc", "dummy"):
+        raise ConfigError(f"agent config 'train.vec_env' must be 'subproc' or 'dummy', "
+                          f"got {cfg['train']['vec_env']!r}")
+    drop = cfg["drop_observations"]
+    if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
+        raise ConfigError(f"agent config 'drop_observations' must be a list of names, got {drop!r}")
+
+
+def validate_env_configs(cfg: Mapping[str, Any]) -> None:
+    """Check ``env`` and the eval env laid over it (forum env ids only), naming the key."""
+    if not str(cfg["env_id"]).startswith("CrowdNavForum"):
+        return
+    from envs.crowdnav_env import CrowdNavForumEnv
+    from envs.episode import validate_config
+
+    for label, env_cfg in (("env", cfg["env"]), ("eval_env", eval_env_config(cfg))):
+        merged = merge_config(CrowdNavForumEnv.default_config(), env_cfg,
+                              where=f"agent config {label}")
+        try:
+            validate_config(merged)
+        except ConfigError as exc:
+            raise ConfigError(f"agent config {label}: {exc}") from None
 
 
 def density_of(config: Mapping[str, Any]) -> int:

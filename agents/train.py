@@ -39,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.artifact import build_metadata, stamp_model
-from agents.config import eval_env_config, obs_options, run_name
+from agents.config import eval_env_config, obs_options, run_name, validate_env_configs
 from crowdnav_mif.io import atomic_write
 
 
@@ -382,6 +382,7 @@ def train(
     import torch
 
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    validate_env_configs(config)  # in the parent, before any worker starts
     torch.set_num_threads(int(config["train"]["torch_threads"]))
     run_dir = Path(out_dir) / run_name(config)
     run_dir.mkdir(parents=True, exist_ok=True)

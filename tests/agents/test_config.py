@@ -56,3 +56,44 @@ def test_unknown_keys_raise_by_name(tmp_path):
 def test_env_subconfig_is_open_for_the_env_to_check():
     cfg = load_agent_config(overrides={"env": {"anything": 1}})
     assert cfg["env"] == {"anything": 1}
+
+
+@pytest.mark.parametrize(("assign", "msg"), [
+    ("ppo.learning_rate=.inf", "agent config 'ppo.learning_rate' must be finite, got inf"),
+    ("ppo.gamma=fast", "agent config 'ppo.gamma' must be a number, got 'fast' (str)"),
+    ("train.n_envs=100000", "agent config 'train.n_envs' must be an integer <= 256"),
+    ("train.total_timesteps=1e6", "agent config 'train.total_timesteps' must be an integer"),
+    ("train.progress_bar=maybe", "agent config 'train.progress_bar' must be true or false"),
+])
+def test_agent_config_values_are_checked_before_training(assign, msg):
+    import re
+
+    with pytest.raises(ConfigError, match=re.escape(msg)):
+        load_agent_config("ppo_cv", assignments=[assign])
+
+
+@pytest.mark.parametrize(("assign", "msg"), [
+    ("env.v_max=.nan", "agent config env: env config 'v_max' must be finite, got nan"),
+    ("env.days=06Sep", "agent config env: env config 'days' must be a list of day labels"),
+    ("eval_env.split=val", "agent config eval_env: env config 'split' must be one of"),
+    ("env.bogus=1", "unknown key 'bogus' in agent config env"),
+])
+def test_env_configs_are_checked_in_the_parent(tmp_path, assign, msg):
+    import re
+
+    from agents.config import validate_env_configs
+    from agents.train import train
+
+    cfg = load_agent_config("ppo_cv", assignments=[assign])
+    with pytest.raises(ConfigError, match=re.escape(msg)):
+        validate_env_configs(cfg)
+    with pytest.raises(ConfigError, match=re.escape(msg)):
+        train(cfg, out_dir=tmp_path)  # before any env or worker is made
+    assert not (tmp_path / "ppo_cv-d1-s0").exists()
+
+
+def test_shipped_configs_pass_the_checks():
+    from agents.config import CONFIG_DIR, validate_env_configs
+
+    for f in sorted(CONFIG_DIR.glob("*.yaml")):
+        validate_env_configs(load_agent_config(f))

@@ -1,0 +1,137 @@
+"""Training that survives Ctrl-C, SIGTERM and half-written files (issue 15, items 10-11)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+
+import numpy as np
+import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+from standin_env import STANDIN
+
+from agents.config import load_agent_config
+from agents.train import (
+    TrainingInterrupted,
+    checkpoint_path,
+    latest_checkpoint,
+    load_evaluations,
+    read_curve,
+    save_model_atomic,
+    train,
+)
+
+
+def _cfg(**train_over):
+    tr = {"total_timesteps": 256, "n_envs": 1, "vec_env": "dummy", "progress_bar": False,
+          "tensorboard": False, "checkpoint_freq": 128, "eval_freq": 128,
+          "n_eval_episodes": 1, **train_over}
+    cfg = load_agent_config("ppo_cv", overrides={
+        "env_id": STANDIN, "env": {"observation": {"predictor": "cv"}, "density": 1},
+        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1,
+                "policy_kwargs": {"net_arch": [8]}},
+        "train": tr,
+    })
+    cfg.update(forecast_subset={}, drop_observations=[], goal_frame=False)
+    return cfg
+
+
+class _StopAt(BaseCallback):
+    """Interrupts training once ``steps`` are done: Ctrl-C, or SIGTERM to this process."""
+
+    def __init__(self, steps: int, how: str = "ctrl-c") -> None:
+        super().__init__()
+        self.steps, self.how = steps, how
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.steps:
+            if self.how == "sigterm":
+                os.kill(os.getpid(), signal.SIGTERM)
+            else:
+                raise KeyboardInterrupt
+        return True
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_interrupt_saves_a_checkpoint_and_resume_says_so(tmp_path, how):
+    cfg = _cfg()
+    with pytest.raises(TrainingInterrupted, match=r"interrupted at 100 steps; checkpoint saved"):
+        train(cfg, out_dir=tmp_path, callback=_StopAt(100, how))
+    run = tmp_path / "ppo_cv-d1-s0"
+    ckpt = checkpoint_path(run, 100)
+    assert latest_checkpoint(run) == ckpt and ckpt.is_file()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handler restored
+    said = []
+    res = train(cfg, out_dir=tmp_path, resume=True, log=said.append)
+    assert res.resumed_from == ckpt and res.timesteps >= 256
+    assert said == [f"resumed from {ckpt} (100 steps)"]
+
+
+def test_resume_with_nothing_to_resume_says_so(tmp_path):
+    said = []
+    res = train(_cfg(total_timesteps=64, eval_freq=0), out_dir=tmp_path, resume=True,
+                log=said.append)
+    assert res.resumed_from is None
+    from agents.artifact import read_metadata
+
+    assert read_metadata(res.final_model)["data_source"] is None  # the stand-in has no crowd
+    assert said == [f"--resume: no checkpoint in {tmp_path / 'ppo_cv-d1-s0' / 'checkpoints'}; "
+                    "starting from 0 steps"]
+
+
+def test_half_written_newest_checkpoint_falls_back_with_a_warning(tmp_path):
+    cfg = _cfg()
+    res = train(cfg, out_dir=tmp_path)
+    run = res.run_dir
+    good = latest_checkpoint(run)
+    torn = checkpoint_path(run, 999_999)
+    torn.write_bytes(good.read_bytes()[:5000])  # a kill during a non-atomic save
+    npz = run / "eval" / "evaluations.npz"
+    npz.write_bytes(npz.read_bytes()[:100])  # likewise the curve
+    with pytest.raises(ValueError, match=re.escape(f"unreadable evaluations file {npz}")):
+        read_curve(run)
+    said = []
+    cfg2 = {**cfg, "train": {**cfg["train"], "total_timesteps": 384}}
+    res2 = train(cfg2, out_dir=tmp_path, resume=True, log=said.append)
+    assert res2.resumed_from == good
+    assert said[0].startswith(f"warning: skipping invalid checkpoint {torn}: ")
+    assert said[1] == f"resumed from {good} (256 steps)"
+    assert said[2].startswith(f"warning: unreadable evaluations file {npz}: ")
+    assert said[2].endswith("the learning curve restarts")
+    assert load_evaluations(npz)["timesteps"].tolist() == [384]  # rewritten, readable
+
+
+def test_all_checkpoints_invalid_starts_from_zero_and_says_why(tmp_path):
+    run = tmp_path / "ppo_cv-d1-s0"
+    bad = checkpoint_path(run, 64)
+    bad.parent.mkdir(parents=True)
+    bad.write_bytes(b"PK\x03\x04 not really a zip")
+    said = []
+    res = train(_cfg(total_timesteps=64, eval_freq=0), out_dir=tmp_path, resume=True,
+                log=said.append)
+    assert res.resumed_from is None and said[0].startswith(f"warning: skipping invalid "
+                                                           f"checkpoint {bad}")
+    assert said[1].startswith("--resume: no valid checkpoint in")
+
+
+def test_checkpoint_writes_are_atomic(tmp_path):
+    class Failing:
+        def save(self, fh):
+            fh.write(b"PK partial")
+            raise KeyboardInterrupt  # killed half-way through
+
+    target = tmp_path / "ckpt_1_steps.zip"
+    target.write_bytes(b"previous")
+    with pytest.raises(KeyboardInterrupt):
+        save_model_atomic(Failing(), target)
+    assert target.read_bytes() == b"previous" and os.listdir(tmp_path) == [target.name]
+
+
+def test_load_evaluations_rejects_inconsistent_arrays(tmp_path):
+    npz = tmp_path / "evaluations.npz"
+    np.savez(npz, timesteps=np.array([1, 2]), results=np.zeros((1, 2)),
+             ep_lengths=np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=re.escape(
+            f"unreadable evaluations file {npz}: ValueError: 'results' has 1 rows for 2")):
+        load_evaluations(npz)

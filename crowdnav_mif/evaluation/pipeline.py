@@ -68,12 +68,18 @@ def load_split_tracks(split: str, data: str | None, max_tracks: int | None):
     return tracks[:max_tracks] if max_tracks else tracks
 
 
+class ModelUnavailableError(ValueError):
+    """A model that was asked for (by name, by weights or by a table) cannot be evaluated."""
+
+
 def _try(cfg: EvalConfig, what: str, fn: Callable[[], Any]) -> Any:
+    """``fn()``; a failure is an error naming ``what``: a requested model is never dropped."""
     try:
         return fn()
     except (ImportError, KeyError, FileNotFoundError, RuntimeError, ValueError) as exc:
-        cfg.notes.append(f"{what} skipped: {type(exc).__name__}: {exc}")
-        return None
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise ModelUnavailableError(f"{what} cannot be evaluated: {type(exc).__name__}: "
+                                    f"{msg}") from exc
 
 
 def learned_forecasters(cfg: EvalConfig) -> dict[str, Any]:
@@ -154,15 +160,15 @@ def run_all(cfg: EvalConfig, out: Path, data: str | None = None) -> dict[str, An
     import torch
 
     torch.set_num_threads(cfg.threads)
+    wlstm_key = None
+    if "wlstm" in cfg.models or "table3" in cfg.parts:  # checked before the slow parts
+        wlstm_key = _try(cfg, "WLSTM", lambda: _motion("wlstm", cfg.wlstm_weights)).cache_key()
     out.mkdir(parents=True, exist_ok=True)
     tracks = load_split_tracks(cfg.split, data, cfg.max_tracks)
     doc: dict[str, Any] = {"config": {k: v for k, v in cfg.__dict__.items() if k != "notes"},
                            "n_tracks": len(tracks), "seconds": {}}
-    if "wlstm" in cfg.models or "table3" in cfg.parts:
-        try:
-            doc["wlstm_weights"] = _motion("wlstm", cfg.wlstm_weights).cache_key()
-        except (FileNotFoundError, RuntimeError, ValueError) as exc:
-            doc["wlstm_weights"] = f"unavailable: {exc}"
+    if wlstm_key is not None:
+        doc["wlstm_weights"] = wlstm_key
     sections = []
     if "table3" in cfg.parts:
         t0 = time.perf_counter()

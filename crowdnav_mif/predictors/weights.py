@@ -12,6 +12,11 @@ The card records days, split, epochs, config, metrics, git revision and seed (se
 names ``wlstm_0``, ``wlstm_25``, ``wlstm_50``, ``wlstm_75``, ``lstm``, ``ilstm``, beside
 ``model_card.json`` / ``model_card.md`` that collect every card. A missing, corrupt or
 mismatched file raises :class:`CheckpointError` naming the file.
+
+Weights are verified, not trusted: :func:`load_net` compares each file's SHA-256 with the
+``sha256`` that ``model_card.json`` in the same directory records for it
+(:func:`write_model_cards` writes it, so re-shipping with it keeps the check passing). In
+the shipped directory a file must be in the card; elsewhere files the card lists are checked.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from crowdnav_mif.io import git_revision as _git_revision
 from crowdnav_mif.predictors.nets import build_net
 
 FORMAT = "crowdnav-mif-checkpoint/1"
+CARD_FILE = "model_card.json"
 #: directory of the shipped weights
 WEIGHTS_DIR: Path = Path(__file__).resolve().parent.parent / "weights"
 #: observed percentages of the four WLSTM stage models (§IV-D)
@@ -139,6 +145,7 @@ def load_net(
             the stored config; the message names the file.
     """
     p = Path(path)
+    digest = verify_digest(p)
     obj = read_checkpoint(p)
     if obj.get("kind") != kind:
         raise CheckpointError(f"{p} holds a '{obj.get('kind')}' model, expected '{kind}'")
@@ -150,8 +157,63 @@ def load_net(
     except (RuntimeError, TypeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from exc
     meta = {k: v for k, v in obj.items() if k != "state_dict"}
-    meta["path"], meta["sha256"] = str(p), file_digest(p)
+    meta["path"], meta["sha256"] = str(p), digest
     return net.to(device).eval(), meta
+
+
+def _is_shipped(p: Path) -> bool:
+    try:
+        return p.resolve().parent == WEIGHTS_DIR.resolve()
+    except OSError:
+        return False
+
+
+def card_digest(path: str | os.PathLike[str]) -> str | None:
+    """The SHA-256 that the ``model_card.json`` beside ``path`` records for it, if any.
+
+    Raises:
+        CheckpointError: an unreadable card; in the shipped directory also a missing card
+            or a file the card does not list.
+    """
+    p = Path(path)
+    card = p.parent / CARD_FILE
+    shipped = _is_shipped(p)
+    if not card.is_file():
+        if shipped:
+            raise CheckpointError(f"no {CARD_FILE} beside the shipped weights {p}")
+        return None
+    try:
+        cards = json.loads(card.read_text(encoding="utf-8"))
+        listed = {c["file"]: c.get("sha256") for c in cards.values()}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise CheckpointError(f"unreadable model card {card}: {type(exc).__name__}: {exc}") \
+            from exc
+    if p.name not in listed or not listed[p.name]:
+        if shipped:
+            raise CheckpointError(f"{card} records no sha256 for the shipped weights {p.name} "
+                                  "(regenerate it with write_model_cards)")
+        return None
+    return str(listed[p.name])
+
+
+def verify_digest(path: str | os.PathLike[str]) -> str:
+    """The file's SHA-256, checked against its model card (:func:`card_digest`).
+
+    Raises:
+        CheckpointError: the file is missing, or its digest differs from the card's.
+    """
+    p = Path(path)
+    if not p.is_file():
+        read_checkpoint(p)  # the not-found message
+    expected = card_digest(p)
+    actual = file_digest(p)
+    if expected is not None and actual != expected:
+        raise CheckpointError(
+            f"{p}: SHA-256 {actual[:16]}... does not match {p.parent / CARD_FILE} "
+            f"({expected[:16]}...): the file is corrupt or was replaced without "
+            "regenerating the model card (write_model_cards)"
+        )
+    return actual
 
 
 def write_model_cards(weights_dir: Path | None = None) -> tuple[Path, Path]:
@@ -160,8 +222,9 @@ def write_model_cards(weights_dir: Path | None = None) -> tuple[Path, Path]:
     cards = {}
     for p in sorted(d.glob("*.pt")):
         obj = read_checkpoint(p)
-        cards[p.stem] = {"file": p.name, "sha256": file_digest(p), "kind": obj["kind"],
-                         "stage": obj["stage"], "config": obj["config"], **obj["card"]}
+        # the digest last: a stale "sha256" inside a checkpoint's own card must not win
+        cards[p.stem] = {"file": p.name, "kind": obj["kind"], "stage": obj["stage"],
+                         "config": obj["config"], **obj["card"], "sha256": file_digest(p)}
     with atomic_write(d / "model_card.json", "w") as fh:
         json.dump(cards, fh, indent=2, sort_keys=True)
         fh.write("\n")

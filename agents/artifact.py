@@ -17,6 +17,10 @@ from typing import Any
 from crowdnav_mif.io import git_revision as _git_revision
 
 META_ENTRY = "crowdnav_mif.json"
+
+
+class PolicyLoadError(ValueError):
+    """A policy zip that cannot be read (torn, corrupt, not a policy); names the file."""
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -49,16 +53,17 @@ def build_metadata(config: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
 def stamp_model(path: str | Path, metadata: Mapping[str, Any]) -> None:
     """Embed ``metadata`` in the model zip (replacing an older entry) and write the sidecar."""
     path = Path(path)
+    from crowdnav_mif.io import atomic_write
+
     doc = json.dumps(metadata, indent=2, sort_keys=True, default=str)
     with zipfile.ZipFile(path) as zf:
         entries = {n: zf.read(n) for n in zf.namelist() if n != META_ENTRY}
-    tmp = path.with_suffix(".zip.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with atomic_write(path) as fh, zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, data in entries.items():
             zf.writestr(name, data)
         zf.writestr(META_ENTRY, doc)
-    tmp.replace(path)
-    path.with_suffix(".json").write_text(doc + "\n", encoding="utf-8")
+    with atomic_write(path.with_suffix(".json"), "w") as fh:
+        fh.write(doc + "\n")
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:
@@ -67,16 +72,27 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     Raises:
         FileNotFoundError: no model at ``path``.
         ValueError: the model carries no crowdnav-mif metadata.
+        PolicyLoadError: the zip or its metadata is unreadable (torn, corrupt).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
-    with zipfile.ZipFile(path) as zf:
-        if META_ENTRY in zf.namelist():
-            return json.loads(zf.read(META_ENTRY).decode("utf-8"))
+    try:
+        with zipfile.ZipFile(path) as zf:
+            raw = zf.read(META_ENTRY) if META_ENTRY in zf.namelist() else None
+        if raw is not None:
+            return _checked_meta(json.loads(raw.decode("utf-8")), path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, RuntimeError) as exc:
+        if isinstance(exc, PolicyLoadError):
+            raise
+        raise PolicyLoadError(f"unreadable policy zip {path}: {type(exc).__name__}: {exc}") \
+            from exc
     side = path.with_suffix(".json")
     if side.is_file():
-        return json.loads(side.read_text(encoding="utf-8"))
+        try:
+            return _checked_meta(json.loads(side.read_text(encoding="utf-8")), side)
+        except ValueError as exc:
+            raise PolicyLoadError(f"unreadable metadata {side}: {exc}") from exc
     run_cfg = path.parent.parent / "config.json"  # a checkpoint inside a run directory
     if path.parent.name in ("checkpoints", "best") and run_cfg.is_file():
         cfg = json.loads(run_cfg.read_text(encoding="utf-8"))
@@ -85,10 +101,28 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     raise ValueError(f"{path} carries no {META_ENTRY} entry and has no sidecar {side.name}")
 
 
+def _checked_meta(meta: Any, where: Path) -> dict[str, Any]:
+    """``meta`` if it is a metadata mapping with a config mapping, else PolicyLoadError."""
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        raise PolicyLoadError(f"malformed {META_ENTRY} metadata in {where}: expected a mapping "
+                              "with a 'config' mapping")
+    return meta
+
+
 def load_model(path: str | Path, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
-    """Load an SB3 PPO zip and its metadata (no env needed: spaces are stored in the zip)."""
+    """Load an SB3 PPO zip and its metadata (no env needed: spaces are stored in the zip).
+
+    Raises:
+        FileNotFoundError: no model at ``path``.
+        PolicyLoadError: a zip that SB3 cannot load (the message names the file); the zip's
+            CRC-32 per entry catches corrupted bytes.
+    """
     from stable_baselines3 import PPO
 
     meta = read_metadata(path)
-    model = PPO.load(str(path), device=device, print_system_info=False)
+    try:
+        model = PPO.load(str(path), device=device, print_system_info=False)
+    except Exception as exc:  # noqa: BLE001  (zipfile, json, pickle and torch errors alike)
+        raise PolicyLoadError(f"cannot load policy {path}: {type(exc).__name__}: {exc}") \
+            from exc
     return model, meta

@@ -143,7 +143,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _find_models(paths: list[str] | None) -> list[Path]:
-    from agents.artifact import read_metadata
+    from agents.artifact import PolicyLoadError, read_metadata
 
     if paths is None:
         paths = [str(Path(__file__).resolve().parents[2] / "agents" / "policies")]
@@ -153,7 +153,9 @@ def _find_models(paths: list[str] | None) -> list[Path]:
         for c in cand:
             try:
                 read_metadata(c)
-            except (ValueError, FileNotFoundError) as exc:
+            except PolicyLoadError as exc:  # a torn policy is an error, never skipped
+                raise CLIError(str(exc)) from exc
+            except (ValueError, FileNotFoundError) as exc:  # a zip that is not a policy
                 if not p.is_dir():
                     raise CLIError(str(exc)) from exc
                 continue

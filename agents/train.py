@@ -125,6 +125,7 @@ class TrainResult:
         curve: the EvalCallback curve: [{timesteps, mean_return, success_rate, ...}, ...].
         resumed_from: the checkpoint training continued from, or None.
         notes: what resuming did (resumed from, nothing to resume, invalid files skipped).
+        data_source: the crowd trained on ("edinburgh" | "synthetic"; None: not a forum env).
     """
 
     run_dir: Path
@@ -136,6 +137,7 @@ class TrainResult:
     curve: list[dict[str, float]] = field(default_factory=list)
     resumed_from: Path | None = None
     notes: list[str] = field(default_factory=list)
+    data_source: str | None = None
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -442,7 +444,7 @@ def train(
         stamp_model(best, {**meta, "selected": "best held-out mean return", "selected_at": at})
     return TrainResult(
         run_dir, final, best if best.is_file() else None, int(model.num_timesteps), wall,
-        done / wall if wall > 0 else float("nan"), curve, ckpt, notes,
+        done / wall if wall > 0 else float("nan"), curve, ckpt, notes, data_source,
     )
 
 

@@ -101,11 +101,12 @@ def _train(args: argparse.Namespace) -> int:
            "timesteps": res.timesteps, "wall_s": round(res.wall_s, 1),
            "steps_per_s": round(res.steps_per_s, 1), "curve": res.curve,
            "resumed_from": str(res.resumed_from) if res.resumed_from else None,
-           "notes": res.notes}
+           "notes": res.notes, "data_source": res.data_source}
     if args.json:
         emit_json(doc)
         return 0
-    print(f"trained {res.timesteps} steps in {res.wall_s:.0f} s ({res.steps_per_s:.0f} steps/s)")
+    print(f"trained {res.timesteps} steps in {res.wall_s:.0f} s ({res.steps_per_s:.0f} steps/s)"
+          f" on the {res.data_source or 'n/a'} crowd")
     print(f"final model: {res.final_model}\nbest model:  {res.best_model}")
     if res.curve:
         print(markdown_table(res.curve))

@@ -254,6 +254,22 @@ def test_byte_order_mark_is_skipped(tmp_path: Path) -> None:
     assert day.header_count == 1 and [t.name for t in day.tracks] == ["R1"]
 
 
+@pytest.fixture
+def _no_hang():
+    """Fail (not hang) if opening a FIFO blocks: SIGALRM after 10 s."""
+    import signal
+
+    def boom(signum, frame):
+        raise TimeoutError("blocked on a non-regular file")
+
+    old = signal.signal(signal.SIGALRM, boom)
+    signal.alarm(10)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
+
+
+@pytest.mark.usefixtures("_no_hang")
 def test_fifo_is_rejected_without_blocking(tmp_path: Path) -> None:
     import os
 
@@ -270,6 +286,7 @@ def test_fifo_is_rejected_without_blocking(tmp_path: Path) -> None:
         load_dataset(tmp_path)  # the cache digest would read the FIFO first
 
 
+@pytest.mark.usefixtures("_no_hang")
 def test_symlink_to_device_is_rejected(tmp_path: Path) -> None:
     from crowdnav_mif.cli import main
 

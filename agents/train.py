@@ -4,7 +4,7 @@ One run directory per (setup, density, seed)::
 
     <out>/<name>-d<density>-s<seed>/
         config.json              resolved config (what `--resume` continues)
-        checkpoints/ckpt_<N>_steps.zip   every checkpoint_freq steps and on Ctrl-C / SIGTERM
+        checkpoints/ckpt_<N>_steps.zip   every checkpoint_freq steps, at the end, on Ctrl-C
         eval/evaluations.npz     EvalCallback curve on held-out episodes (fixed seeds)
         best/best_model.zip      best held-out mean return (stamped with metadata)
         final.zip                last weights (stamped with metadata)
@@ -424,6 +424,9 @@ def train(
                 saved = save_model_atomic(model, checkpoint_path(run_dir,
                                                                  model.num_timesteps))
                 raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
+            # the newest checkpoint is the end: a later --resume with a larger budget
+            # continues from here, not from the last periodic checkpoint
+            save_model_atomic(model, checkpoint_path(run_dir, model.num_timesteps))
         wall = time.perf_counter() - t0
     finally:
         if interrupted:  # workers may have died with the Ctrl-C: closing must not hide it

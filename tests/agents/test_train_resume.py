@@ -135,3 +135,14 @@ def test_load_evaluations_rejects_inconsistent_arrays(tmp_path):
     with pytest.raises(ValueError, match=re.escape(
             f"unreadable evaluations file {npz}: ValueError: 'results' has 1 rows for 2")):
         load_evaluations(npz)
+
+
+def test_resume_after_a_finished_run_continues_from_its_end(tmp_path):
+    cfg = _cfg(total_timesteps=192, checkpoint_freq=128, eval_freq=0)
+    res = train(cfg, out_dir=tmp_path)
+    assert latest_checkpoint(res.run_dir) == checkpoint_path(res.run_dir, 192)
+    said = []
+    cfg2 = {**cfg, "train": {**cfg["train"], "total_timesteps": 256}}
+    res2 = train(cfg2, out_dir=tmp_path, resume=True, log=said.append)
+    assert said == [f"resumed from {checkpoint_path(res.run_dir, 192)} (192 steps)"]
+    assert res2.timesteps == 256

@@ -5,7 +5,7 @@ A checkpoint is one ``torch.save`` file holding plain data only (loaded with
 
     {"format": "crowdnav-mif-checkpoint/1", "kind": "wlstm" | "lstm" | "ilstm",
      "stage": 0 | 25 | 50 | 75 | None, "config": net.config(), "state_dict": {...},
-     "card": {...}}
+     "state_sha256": "<hex>", "card": {...}}
 
 The card records days, split, epochs, config, metrics, git revision and seed (see
 :func:`make_card`). Shipped weights live in ``crowdnav_mif/weights/`` as ``<name>.pt`` with
@@ -17,6 +17,8 @@ Weights are verified, not trusted: :func:`load_net` compares each file's SHA-256
 ``sha256`` that ``model_card.json`` in the same directory records for it
 (:func:`write_model_cards` writes it, so re-shipping with it keeps the check passing). In
 the shipped directory a file must be in the card; elsewhere files the card lists are checked.
+Each checkpoint also stores ``state_sha256``, a digest of its tensors taken at save time and
+checked on load, so bit flips inside the weights fail even where no card is.
 """
 
 from __future__ import annotations
@@ -98,12 +100,14 @@ def save_checkpoint(
         card: model card (see :func:`make_card`).
         extra: more plain entries (optimizer state, epoch, ...) for training checkpoints.
     """
+    state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
     obj = {
         "format": FORMAT,
         "kind": kind,
         "stage": stage,
         "config": net.config(),
-        "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+        "state_dict": state,
+        "state_sha256": state_digest(state),
         "card": card or {},
         **(extra or {}),
     }
@@ -112,6 +116,18 @@ def save_checkpoint(
     with atomic_write(path, "wb") as fh:
         fh.write(buf.getvalue())
     return Path(path)
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over a state dict's names, dtypes, shapes and bytes (checked on load)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k in sorted(state):
+        t = state[k].detach().cpu().contiguous()
+        h.update(f"{k}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -151,6 +167,15 @@ def load_net(
         raise CheckpointError(f"{p} holds a '{obj.get('kind')}' model, expected '{kind}'")
     if stage is not None and obj.get("stage") != stage:
         raise CheckpointError(f"{p} holds WLSTM stage {obj.get('stage')}, expected {stage}")
+    want = obj.get("state_sha256")  # written since checkpoints carry it; older ones lack it
+    if want is not None:
+        try:
+            got = state_digest(obj["state_dict"])
+        except (KeyError, TypeError, AttributeError, RuntimeError) as exc:
+            raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from exc
+        if got != want:
+            raise CheckpointError(f"corrupt checkpoint {p}: the weights' digest does not match "
+                                  "the one stored at save time")
     try:
         net = build_net(kind, obj.get("config"))
         net.load_state_dict(obj["state_dict"], strict=True)

@@ -102,3 +102,18 @@ def test_requested_unknown_baseline_is_an_error():
 
     with pytest.raises(ModelUnavailableError, match="nope cannot be evaluated: KeyError: "):
         build_predictors(EvalConfig(baselines=("cv", "nope"), models=()))
+
+
+def test_bit_flip_inside_the_weights_fails_without_a_card(tmp_path):
+    torch.manual_seed(0)
+    net = _small()
+    p = save_checkpoint(tmp_path / "w.pt", net, "wlstm", 0)  # no model card here
+    data = bytearray(p.read_bytes())
+    tensor = next(iter(net.state_dict().values())).numpy().tobytes()
+    at = bytes(data).find(tensor)
+    assert at > 0
+    data[at + 1] ^= 0x01  # one weight changes; torch itself loads it without complaint
+    p.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match=re.escape(
+            f"corrupt checkpoint {p}: the weights' digest does not match the one stored")):
+        load_net(p, "wlstm", 0)

@@ -38,7 +38,7 @@ def default_config() -> dict[str, Any]:
         "forecast_subset": {},
         # observations and actions in the robot-centred goal-aligned frame (GoalFrame)
         "goal_frame": False,
-        # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" (agents.features)
+        # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
         "features": {"type": "flat", "kwargs": {}},
         "ppo": {
             "policy": "MultiInputPolicy",
@@ -62,7 +62,8 @@ def default_config() -> dict[str, Any]:
             "torch_threads": 1,
             "progress_bar": True,
             "tensorboard": True,
-            "checkpoint_freq": 20_000,  # [env steps, all envs together]
+            # [env steps, all envs together]; 0: only at the end and on Ctrl-C / SIGTERM
+            "checkpoint_freq": 20_000,
             "eval_freq": 10_000,  # [env steps, all envs together]; 0 disables evaluation
             "n_eval_episodes": 20,
             "eval_seed": 1_000_000,  # eval episodes use seeds eval_seed ... + n - 1
@@ -168,7 +169,7 @@ _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "train.total_timesteps": (True, 0, 10**10, True),
     "train.n_envs": (True, 1, 256, True),
     "train.torch_threads": (True, 1, 256, True),
-    "train.checkpoint_freq": (True, 1, 10**10, True),
+    "train.checkpoint_freq": (True, 0, 10**10, True),
     "train.eval_freq": (True, 0, 10**10, True),
     "train.n_eval_episodes": (True, 1, 10**5, True),
     "train.eval_seed": (True, 0, 2**32 - 1, True),

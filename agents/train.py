@@ -398,8 +398,10 @@ def train(
     try:
         model, ckpt = _build_model(config, env, run_dir, resume, notes)
         checkpoint_cls, _ = _atomic_callbacks()
-        callbacks: list[Any] = [checkpoint_cls(
-            max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir)]
+        callbacks: list[Any] = []
+        if int(tr["checkpoint_freq"]) > 0:
+            callbacks.append(checkpoint_cls(
+                max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir))
         if int(tr["eval_freq"]) > 0:
             callbacks.append(_eval_callback(config, run_dir, ckpt is not None,
                                             int(model.num_timesteps), notes))

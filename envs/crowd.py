@@ -190,15 +190,15 @@ class ReplayCrowd:
     ) -> list[tuple[int, int]]:
         """``n_windows`` (day index, t0) pairs drawn uniformly over all candidate starts.
 
-        Windows of one day never share a pedestrian: a start is allowed when it is at least
+        Windows of one day never overlap in time: a start is allowed when it is at least
         ``separation`` steps (the episode length) from every window already drawn on that
-        day and no track replayed by such a window also overlaps ``[t0, t0 + separation)``.
-        Each window is drawn uniformly over the allowed starts (a few rejection draws, then
-        an exact draw over the allowed set).
+        day. Each window is drawn uniformly over the allowed starts (up to 20 rejection
+        draws, then an exact draw over the allowed set). A track long enough to reach into
+        two windows is replayed once, in the first (:meth:`episode`).
 
         Raises:
-            ValueError: the split has no pedestrians, or fewer allowed starts remain than
-                windows asked for (density too high for the data).
+            ValueError: the split has no pedestrians, or no allowed start is left for a
+                window (density too high for the data).
         """
         cands = self.candidates(stride, min_peds)
         sizes = np.array([len(c) for c in cands], np.int64)
@@ -221,18 +221,14 @@ class ReplayCrowd:
             out.append((d, t0))
         return out
 
-    def _conflicts(self, d: int, t0: np.ndarray, placed: list[tuple[int, int]],
+    @staticmethod
+    def _conflicts(d: int, t0: np.ndarray, placed: list[tuple[int, int]],
                    separation: int) -> np.ndarray:
-        """Which starts ``t0`` of day ``d`` would share time or a pedestrian with ``placed``."""
+        """Which starts ``t0`` of day ``d`` are closer than ``separation`` to a placed one."""
         bad = np.zeros(len(t0), bool)
-        day, members = self.days[d], self._members[d]
         for d2, t2 in placed:
-            if d2 != d:
-                continue
-            bad |= np.abs(t0 - t2) < separation
-            used = members[(day.start[members] < t2 + separation) & (day.end[members] > t2)]
-            for a, b in zip(day.start[used].tolist(), day.end[used].tolist(), strict=True):
-                bad |= (t0 < b) & (t0 + separation > a)  # that track overlaps this window
+            if d2 == d:
+                bad |= np.abs(t0 - t2) < separation
         return bad
 
     def _draw_allowed(self, rng: np.random.Generator, cands: list[np.ndarray],
@@ -243,9 +239,9 @@ class ReplayCrowd:
         sizes = np.array([len(a) for a in allowed], np.int64)
         if sizes.sum() == 0:
             raise ValueError(
-                f"cannot replay {n_windows} windows of {separation} steps without replaying "
-                f"a pedestrian twice: the {self.split!r} split has room for {len(placed)} "
-                "(lower 'density' or 'min_peds', or use more days)"
+                f"cannot replay {n_windows} windows of {separation} steps without overlap: "
+                f"the {self.split!r} split has room for {len(placed)} (lower 'density' or "
+                "'min_peds', or use more days)"
             )
         cum = np.cumsum(sizes)
         p = int(rng.integers(0, cum[-1]))
@@ -253,12 +249,21 @@ class ReplayCrowd:
         return d, int(allowed[d][p - (cum[d] - sizes[d])])
 
     def episode(self, windows: list[tuple[int, int]], length: int) -> EpisodeCrowd:
-        """Dense arrays for the given windows over ``length`` steps from each t0."""
+        """Dense arrays for the given windows over ``length`` steps from each t0.
+
+        A pedestrian is replayed once: a track that also overlaps an earlier window of the
+        same day is left out of the later one.
+        """
         wins = []
+        used: dict[int, np.ndarray] = {}
         for d, t0 in windows:
             day, members = self.days[d], self._members[d]
             overlap = (day.start[members] < t0 + length) & (day.end[members] > t0)
-            wins.append(Window(day, t0, members[overlap]))
+            mine = members[overlap]
+            if d in used:
+                mine = mine[~np.isin(mine, used[d])]
+            used[d] = np.concatenate([used.get(d, mine[:0]), mine])
+            wins.append(Window(day, t0, mine))
         return build_episode(wins, length, self.dt)
 
 

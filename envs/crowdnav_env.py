@@ -17,9 +17,22 @@ from crowdnav_mif.data.types import DT
 
 from .crowd import EpisodeCrowd, ReplayCrowd
 from .episode import EpisodeStats, make_crowd, make_forecast_source, validate_config
-from .forecast_cache import ForecastFrame, ForecastSpec
+from .forecast_cache import ForecastFrame, ForecastSpec, OracleSource
 from .observations import ObsContext, ObservationBuilder
-from .rewards import StepOutcome, compute_rewards, default_reward_config, forecast_intrusion
+from .reactive import (
+    ReactivePedestrians,
+    default_reactive_config,
+    reactive_forecasts,
+    validate_pedestrians,
+)
+from .rewards import (
+    StepOutcome,
+    check_reward_config,
+    compute_rewards,
+    default_reward_config,
+    forecast_intrusion,
+    prediction_intrusion,
+)
 from .world import PedMotion, World
 
 _FAR = 1.0e6  # [m] stand-in position of absent pedestrians in distance computations
@@ -61,8 +74,10 @@ class CrowdNavForumEnv(gym.Env):
     The forum floor (15.8 m x 11.9 m, :data:`crowdnav_mif.forum.FLOOR`) is a pymunk space with
     static walls; the robot is a dynamic circle (radius 0.3 m) driven by velocity commands;
     pedestrians are kinematic circles (0.3 m) moved along recorded Edinburgh tracks (or the
-    synthetic forum crowd), entering and leaving through the floor's edges as recorded. They
-    do not react to the robot. Physics runs at the data's dt = 0.1 s; one action lasts
+    synthetic forum crowd), entering and leaving through the floor's edges as recorded. With
+    ``pedestrians="replay"`` (default) they do not react to the robot; ``"reactive"`` makes
+    them yield to it (ORCA) and return to their recorded paths (:mod:`envs.reactive`).
+    Physics runs at the data's dt = 0.1 s; one action lasts
     ``frame_skip`` physics steps (default 2, i.e. 0.2 s). Train and test replay disjoint
     pedestrians; ``density`` k overlays k time windows for busier scenes.
 
@@ -131,6 +146,7 @@ class CrowdNavForumEnv(gym.Env):
     ) -> None:
         self.config = merge_config(self.default_config(), config, where="env config")
         validate_config(self.config)
+        validate_pedestrians(self.config)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
@@ -151,6 +167,15 @@ class CrowdNavForumEnv(gym.Env):
         )
         self.builder = ObservationBuilder(obs_cfg)
         self.forecaster = make_forecast_source(obs_cfg, self.spec_f, self.crowd_source)
+        self.reactive = None  # the pedestrians' avoidance step in "reactive" mode
+        if c["pedestrians"] == "reactive":
+            self.reactive = ReactivePedestrians(c["reactive"], self.r_robot, self.r_ped, self.dt)
+            self.forecaster = reactive_forecasts(self.forecaster, self.reactive)
+        # rewards.prediction_source "oracle": the reward reads the true futures whatever the
+        # observation holds (the control that separates the reward's effect from the obs')
+        check_reward_config(c["rewards"])
+        self._reward_oracle = (OracleSource(self.spec_f)
+                               if c["rewards"]["prediction_source"] == "oracle" else None)
         self.observation_space = self.builder.space
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.world = World(forum.FLOOR, self.r_robot, self.r_ped, self.dt)
@@ -198,6 +223,8 @@ class CrowdNavForumEnv(gym.Env):
                 "forecast_seed": 0,  # rng seed of the cached predictor run
             },
             "rewards": default_reward_config(),
+            "pedestrians": "replay",  # "replay" (as recorded) | "reactive" (yield to the robot)
+            "reactive": default_reactive_config(),  # avoidance parameters (envs/reactive.py)
         }
 
     # --- Gymnasium API --------------------------------------------------------------------
@@ -209,9 +236,12 @@ class CrowdNavForumEnv(gym.Env):
         super().reset(seed=seed)
         length = self.frame_skip * self._max_steps_cap + 2 + self.spec_f.horizon
         ep, start, goal = self._sample_episode(length)
+        if self.reactive is None:
+            self._pos_far = np.where(ep.present[..., None], ep.pos, _FAR)
+            self._motion = PedMotion.from_positions(ep.pos, self.dt)
+        else:  # the observed crowd: its rows are rewritten as the pedestrians yield
+            ep, self._pos_far, self._motion = self.reactive.reset(ep, _FAR)
         self._episode = ep
-        self._pos_far = np.where(ep.present[..., None], ep.pos, _FAR)
-        self._motion = PedMotion.from_positions(ep.pos, self.dt)
         self.goal, self.t, self.steps, self._done = goal, 0, 0, False
         self.max_steps = self._time_limit_steps(float(np.linalg.norm(goal - start)))
         self.heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
@@ -220,6 +250,8 @@ class CrowdNavForumEnv(gym.Env):
         if self.forecaster is not None:
             rng = np.random.default_rng(self.np_random.integers(2**63))
             self.forecaster.reset(ep, rng)
+        if self._reward_oracle is not None:
+            self._reward_oracle.reset(ep, self.np_random)
         self.stats = EpisodeStats(start)
         self.stats.add_gap(self._nearest_gap(0, start))
         obs = self._observe()
@@ -243,6 +275,8 @@ class CrowdNavForumEnv(gym.Env):
         obs = self._observe()
         if self.config["rewards"]["forecast_intrusion"] != 0.0 and self._last_forecast is not None:
             outcome.forecast_intrusion = self._forecast_intrusion(np.array((x1, y1)))
+        if self.config["rewards"]["prediction_intrusion"] != 0.0:
+            outcome.prediction_intrusion = self._prediction_intrusion(np.array((x1, y1)))
         rewards = compute_rewards(outcome, self.config["rewards"])
         terminated = outcome.success or outcome.collision
         truncated = not terminated and self.steps >= self.max_steps
@@ -359,6 +393,8 @@ class CrowdNavForumEnv(gym.Env):
         tol, (gx, gy) = float(self.config["goal_tolerance"]), self.goal
         for _ in range(self.frame_skip):
             bx, by = self.world.robot_xy
+            if self.reactive is not None:
+                self.reactive.step(self.t, (bx, by), self.robot_vel)
             contacts = self.world.step(self._command(a), self._motion, self.t)
             self.t += 1
             x, y = self.world.robot_xy
@@ -414,6 +450,15 @@ class CrowdNavForumEnv(gym.Env):
             p, self.robot_vel, f.traj, f.prob, times, self.r_robot + self.r_ped,
             float(self.config["rewards"]["forecast_decay"]),
         )
+
+    def _prediction_intrusion(self, p: np.ndarray) -> float:
+        """CrowdNav++'s term from the observation's forecasts, or the oracle's (control)."""
+        f = self._last_forecast
+        if self._reward_oracle is not None:
+            f = self._reward_oracle.get(self.t - self.t % self.frame_skip, self._last_near)
+        if f is None:
+            return 0.0
+        return prediction_intrusion(p, f.traj, f.prob, self.r_robot + self.r_ped)
 
     def _sample_episode(self, length: int) -> tuple[EpisodeCrowd, np.ndarray, np.ndarray]:
         """Windows, then start/goal pairs until one is clear of pedestrians."""

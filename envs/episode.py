@@ -13,6 +13,7 @@ from crowdnav_mif.data.types import Track
 
 from .crowd import ReplayCrowd, SplitSpec
 from .forecast_cache import CachedSource, ForecastSpec, OnlineSource, OracleSource
+from .rewards import default_reward_config
 
 _CHOICES = {
     "split": ("train", "test", "all"),
@@ -126,8 +127,9 @@ def validate_config(c: dict[str, Any]) -> None:
         check_real(key, _get(c, key), lo, hi, lo_ok, why)
     for key, (lo, hi, why) in _INTS.items():
         check_int(key, _get(c, key), lo, hi, why)
-    for key, w in c["rewards"].items():
-        if f"rewards.{key}" not in _REALS:
+    numeric = {k for k, v in default_reward_config().items() if _is_number(v)}
+    for key, w in c["rewards"].items():  # other reward keys (names) are the rewards' own
+        if key in numeric and f"rewards.{key}" not in _REALS:
             check_real(f"rewards.{key}", w, -_MAX_WEIGHT, _MAX_WEIGHT, True, "a weight")
     if c["data"] is not None and not isinstance(c["data"], (str, os.PathLike)):
         raise ConfigError(f"env config 'data' must be a directory path, got {c['data']!r}")

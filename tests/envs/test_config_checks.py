@@ -87,8 +87,25 @@ def test_overlaid_windows_never_share_a_pedestrian(small_tracks):
         assert len(ids) == len(set(ids)), f"seed {seed}: a pedestrian replayed twice"
 
 
+def test_windows_never_overlap_even_past_twenty_draws(small_tracks):
+    # one day, windows of 300 steps nearly filling it: 20 random draws often all collide
+    crowd = ReplayCrowd(small_tracks[:60], split="all", spec=SplitSpec(block_s=60.0))
+    placed = 0
+    for seed in range(100):
+        try:
+            wins = crowd.sample_windows(np.random.default_rng(seed), 7, 2, 1, separation=300)
+        except ValueError as exc:  # greedy placement left no room: said, not overlapped
+            assert "without overlap" in str(exc)
+            continue
+        placed += 1
+        for i, (d, t0) in enumerate(wins):
+            assert all(d != d2 or abs(t0 - t2) >= 300 for d2, t2 in wins[:i]), seed
+    assert placed > 50
+
+
 def test_too_many_windows_is_an_error(small_tracks):
     crowd = ReplayCrowd(small_tracks[:3], split="all", spec=SplitSpec(block_s=60.0))
     with pytest.raises(ValueError, match=re.escape(
-            "cannot replay 10 windows of 300 steps without replaying a pedestrian twice")):
+            "cannot replay 10 windows of 300 steps without overlap: the 'all' split has room "
+            "for ")):
         crowd.sample_windows(np.random.default_rng(0), 10, 2, 1, separation=300)

@@ -5,13 +5,20 @@ A checkpoint is one ``torch.save`` file holding plain data only (loaded with
 
     {"format": "crowdnav-mif-checkpoint/1", "kind": "wlstm" | "lstm" | "ilstm",
      "stage": 0 | 25 | 50 | 75 | None, "config": net.config(), "state_dict": {...},
-     "card": {...}}
+     "state_sha256": "<hex>", "card": {...}}
 
 The card records days, split, epochs, config, metrics, git revision and seed (see
 :func:`make_card`). Shipped weights live in ``crowdnav_mif/weights/`` as ``<name>.pt`` with
 names ``wlstm_0``, ``wlstm_25``, ``wlstm_50``, ``wlstm_75``, ``lstm``, ``ilstm``, beside
 ``model_card.json`` / ``model_card.md`` that collect every card. A missing, corrupt or
 mismatched file raises :class:`CheckpointError` naming the file.
+
+Weights are verified, not trusted: :func:`load_net` compares each file's SHA-256 with the
+``sha256`` that ``model_card.json`` in the same directory records for it
+(:func:`write_model_cards` writes it, so re-shipping with it keeps the check passing). In
+the shipped directory a file must be in the card; elsewhere files the card lists are checked.
+Each checkpoint also stores ``state_sha256``, a digest of its tensors taken at save time and
+checked on load, so bit flips inside the weights fail even where no card is.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from crowdnav_mif.io import git_revision as _git_revision
 from crowdnav_mif.predictors.nets import build_net
 
 FORMAT = "crowdnav-mif-checkpoint/1"
+CARD_FILE = "model_card.json"
 #: directory of the shipped weights
 WEIGHTS_DIR: Path = Path(__file__).resolve().parent.parent / "weights"
 #: observed percentages of the four WLSTM stage models (§IV-D)
@@ -92,12 +100,14 @@ def save_checkpoint(
         card: model card (see :func:`make_card`).
         extra: more plain entries (optimizer state, epoch, ...) for training checkpoints.
     """
+    state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
     obj = {
         "format": FORMAT,
         "kind": kind,
         "stage": stage,
         "config": net.config(),
-        "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+        "state_dict": state,
+        "state_sha256": state_digest(state),
         "card": card or {},
         **(extra or {}),
     }
@@ -106,6 +116,18 @@ def save_checkpoint(
     with atomic_write(path, "wb") as fh:
         fh.write(buf.getvalue())
     return Path(path)
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over a state dict's names, dtypes, shapes and bytes (checked on load)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k in sorted(state):
+        t = state[k].detach().cpu().contiguous()
+        h.update(f"{k}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -139,19 +161,84 @@ def load_net(
             the stored config; the message names the file.
     """
     p = Path(path)
+    digest = verify_digest(p)
     obj = read_checkpoint(p)
     if obj.get("kind") != kind:
         raise CheckpointError(f"{p} holds a '{obj.get('kind')}' model, expected '{kind}'")
     if stage is not None and obj.get("stage") != stage:
         raise CheckpointError(f"{p} holds WLSTM stage {obj.get('stage')}, expected {stage}")
+    want = obj.get("state_sha256")  # written since checkpoints carry it; older ones lack it
+    if want is not None:
+        try:
+            got = state_digest(obj["state_dict"])
+        except (KeyError, TypeError, AttributeError, RuntimeError) as exc:
+            raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from exc
+        if got != want:
+            raise CheckpointError(f"corrupt checkpoint {p}: the weights' digest does not match "
+                                  "the one stored at save time")
     try:
         net = build_net(kind, obj.get("config"))
         net.load_state_dict(obj["state_dict"], strict=True)
     except (RuntimeError, TypeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from exc
     meta = {k: v for k, v in obj.items() if k != "state_dict"}
-    meta["path"], meta["sha256"] = str(p), file_digest(p)
+    meta["path"], meta["sha256"] = str(p), digest
     return net.to(device).eval(), meta
+
+
+def _is_shipped(p: Path) -> bool:
+    try:
+        return p.resolve().parent == WEIGHTS_DIR.resolve()
+    except OSError:
+        return False
+
+
+def card_digest(path: str | os.PathLike[str]) -> str | None:
+    """The SHA-256 that the ``model_card.json`` beside ``path`` records for it, if any.
+
+    Raises:
+        CheckpointError: an unreadable card; in the shipped directory also a missing card
+            or a file the card does not list.
+    """
+    p = Path(path)
+    card = p.parent / CARD_FILE
+    shipped = _is_shipped(p)
+    if not card.is_file():
+        if shipped:
+            raise CheckpointError(f"no {CARD_FILE} beside the shipped weights {p}")
+        return None
+    try:
+        cards = json.loads(card.read_text(encoding="utf-8"))
+        listed = {c["file"]: c.get("sha256") for c in cards.values()}
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise CheckpointError(f"unreadable model card {card}: {type(exc).__name__}: {exc}") \
+            from exc
+    if p.name not in listed or not listed[p.name]:
+        if shipped:
+            raise CheckpointError(f"{card} records no sha256 for the shipped weights {p.name} "
+                                  "(regenerate it with write_model_cards)")
+        return None
+    return str(listed[p.name])
+
+
+def verify_digest(path: str | os.PathLike[str]) -> str:
+    """The file's SHA-256, checked against its model card (:func:`card_digest`).
+
+    Raises:
+        CheckpointError: the file is missing, or its digest differs from the card's.
+    """
+    p = Path(path)
+    if not p.is_file():
+        read_checkpoint(p)  # the not-found message
+    expected = card_digest(p)
+    actual = file_digest(p)
+    if expected is not None and actual != expected:
+        raise CheckpointError(
+            f"{p}: SHA-256 {actual[:16]}... does not match {p.parent / CARD_FILE} "
+            f"({expected[:16]}...): the file is corrupt or was replaced without "
+            "regenerating the model card (write_model_cards)"
+        )
+    return actual
 
 
 def write_model_cards(weights_dir: Path | None = None) -> tuple[Path, Path]:
@@ -160,8 +247,9 @@ def write_model_cards(weights_dir: Path | None = None) -> tuple[Path, Path]:
     cards = {}
     for p in sorted(d.glob("*.pt")):
         obj = read_checkpoint(p)
-        cards[p.stem] = {"file": p.name, "sha256": file_digest(p), "kind": obj["kind"],
-                         "stage": obj["stage"], "config": obj["config"], **obj["card"]}
+        # the digest last: a stale "sha256" inside a checkpoint's own card must not win
+        cards[p.stem] = {"file": p.name, "kind": obj["kind"], "stage": obj["stage"],
+                         "config": obj["config"], **obj["card"], "sha256": file_digest(p)}
     with atomic_write(d / "model_card.json", "w") as fh:
         json.dump(cards, fh, indent=2, sort_keys=True)
         fh.write("\n")

@@ -169,6 +169,10 @@ class ReplayCrowd:
             raise ValueError(f"split mode must be 'by-time' or 'by-day', got {self.spec.mode!r}")
         return np.flatnonzero(is_test if self.split == "test" else ~is_test)
 
+    def split_members(self) -> dict[str, np.ndarray]:
+        """Per day label, the indices into ``day.tracks`` of this crowd's split."""
+        return {d.day: m for d, m in zip(self.days, self._members, strict=True)}
+
     def candidates(self, stride: int, min_peds: int) -> list[np.ndarray]:
         """Per day, the global start steps (multiples of ``stride``) with >= min_peds present."""
         key = (stride, min_peds)

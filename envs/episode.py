@@ -108,7 +108,9 @@ def make_forecast_source(
     mode = o["forecast_mode"]
     if mode == "auto":
         mode = "online" if crowd.source == "synthetic" else "cached"
-    return CachedSource(predictor, spec) if mode == "cached" else OnlineSource(predictor, spec)
+    if mode == "cached":
+        return CachedSource(predictor, spec, crowd.split_members(), crowd.split)
+    return OnlineSource(predictor, spec)
 
 
 class EpisodeStats:

@@ -59,7 +59,7 @@ def test_cache_written_atomically_and_reused(small_tracks, monkeypatch):
     assert (path / "meta.json").is_file()
     temps = [p for p in path.parent.iterdir() if p.name.startswith(".") and p.suffix != ".lock"]
     assert not temps  # no temporary directories left behind
-    import envs.forecast_cache as fc
+    import envs.cache_store as fc
 
     def boom(*a, **k):
         raise AssertionError("rebuilt a cache that exists")

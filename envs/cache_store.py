@@ -176,14 +176,15 @@ def load_or_build(
             warnings.warn(f"forecast cache {path}: {problem}; rebuilding", ForecastCacheWarning,
                           stacklevel=2)
         m = _members(day, members)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with _progress(progress, day, m, predictor, split_tag(day, members, split), path) as cb:
             arrays = build_day_cache(day, predictor, spec, m, progress=cb)
         meta = {
             "format": CACHE_FORMAT, "key": cache_key(day, predictor, spec, members),
             "day": day.day, "split": split_tag(day, members, split), "n_tracks": len(m),
             "points": int(sum(day.tracks[k].n for k in m.tolist())), "spec": asdict(spec),
-            "build": {**BUILD, "seconds": round(time.perf_counter() - t0, 3)},
+            "build": {**BUILD, "seconds": round(time.perf_counter() - t0, 3),
+                      "cpu_seconds": round(time.process_time() - c0, 3)},
             "predictor": predictor.cache_key(),
         }
         write_atomic(path, arrays, meta)

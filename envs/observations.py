@@ -166,9 +166,10 @@ class Forecast(ObservationModule):
         if f is not None and n:
             rel = f.traj - ctx.robot_pos.astype(np.float32)
             rel *= (f.prob > 0)[..., None, None]
-            _clip(rel, POS_LIMIT, traj[:n])
-            prob[:n] = f.prob
-            belief[:n] = f.belief
+            # finite and inside the space whatever the source holds (NaN -> 0; clip keeps NaN)
+            _clip(np.nan_to_num(rel, copy=False), POS_LIMIT, traj[:n])
+            np.clip(np.nan_to_num(f.prob), 0.0, 1.0, out=prob[:n])
+            np.clip(np.nan_to_num(f.belief), 0.0, 1.0, out=belief[:n])
         return {"forecast": traj, "forecast_prob": prob, "belief": belief}
 
 

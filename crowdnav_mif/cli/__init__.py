@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "eval_predictors",  # eval-predictors
     "render",  # render-episode
     "agents",  # train / evaluate / benchmark
+    "cache",  # cache build / info / clear
 )
 
 

@@ -43,3 +43,9 @@ def small_tracks():
 @pytest.fixture()
 def small_crowd(small_tracks):
     return ReplayCrowd(small_tracks, split="train", spec=SplitSpec(block_s=60.0))
+
+
+@pytest.fixture(scope="session")
+def tracks_maker():
+    """:func:`make_tracks` (n_tracks, day, seed, duration) for tests that need their own day."""
+    return make_tracks

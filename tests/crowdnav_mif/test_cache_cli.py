@@ -45,7 +45,15 @@ def test_build_info_clear(data: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert doc["summary"]["built"] == 2 and doc["summary"]["spec"]["horizon"] == 40
     assert "build cv 03Mar test: " in cap.err and "forecast cache" in cap.err  # line + bar
     assert all(Path(r["path"], "meta.json").is_file() for r in rows)
-    # a second run finds both caches valid and builds nothing
+    # an env of either split loads them as they are; a second run builds nothing
+    from envs.crowdnav_env import CrowdNavForumEnv
+
+    for split in ("test", "train"):
+        env = CrowdNavForumEnv({"data": str(data), "split": split,
+                                "observation": {"predictor": "cv"}})
+        env.reset(seed=0)
+        env.unwrapped.prebuild_forecast_cache()
+    assert "building" not in capsys.readouterr().err
     assert main(args) == 0
     again = json.loads(capsys.readouterr().out)
     assert [r["built"] for r in again["caches"]] == [False, False]

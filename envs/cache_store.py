@@ -354,12 +354,15 @@ def list_caches(verify_files: bool = False) -> list[dict[str, Any]]:
         rec: dict[str, Any] = {"name": p.name, "path": str(p)}
         try:
             meta = json.loads((p / "meta.json").read_text())
-            rec.update(predictor=meta["predictor"].get("name"), day=meta["day"],
-                       split=meta.get("split"), tracks=meta.get("n_tracks"),
-                       points=meta.get("points"), rows=meta["arrays"]["ped"]["shape"][0],
-                       build_s=meta.get("build", {}).get("seconds"))
-            status = "ok"
-        except (OSError, ValueError, KeyError, TypeError):
+            rec.update(predictor=meta["predictor"].get("name"), day=meta["day"])
+            if meta.get("format") != CACHE_FORMAT:
+                status = f"format {meta.get('format', 1)}, not loaded (expected {CACHE_FORMAT})"
+            else:
+                rec.update(split=meta.get("split"), tracks=meta.get("n_tracks"),
+                           points=meta.get("points"), rows=meta["arrays"]["ped"]["shape"][0],
+                           build_s=meta.get("build", {}).get("seconds"))
+                status = "ok"
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             status = "metadata missing or unreadable"
         if verify_files and status == "ok":
             status = verify(p)[1] or "verified"

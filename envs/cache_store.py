@@ -194,10 +194,42 @@ def load_or_build(
     return cache
 
 
+#: caches verified in this process, by folder, with the files' (inode, size, mtime)
+_VERIFIED: dict[str, tuple[tuple, DayCache]] = {}
+
+
+def _signature(path: Path) -> tuple:
+    out = []
+    for name in ("meta.json", *(f"{f}.npy" for f in FIELDS)):
+        try:
+            st = (path / name).stat()
+            out.append((st.st_ino, st.st_size, st.st_mtime_ns))
+        except OSError:
+            out.append(None)
+    return tuple(out)
+
+
 def verify(path: Path) -> tuple[DayCache | None, str]:
-    """The cache at ``path`` if it verifies, else None and the first problem found."""
+    """The cache at ``path`` if it verifies, else None and the first problem found.
+
+    Hashing runs once per folder and process (many envs of one process share the result)
+    and again whenever a file changed.
+    """
     if not path.exists():
         return None, "missing"
+    sig = _signature(path)
+    hit = _VERIFIED.get(str(path))
+    if hit is not None and hit[0] == sig:
+        return hit[1], ""
+    cache, problem = _verify_files(path)
+    if cache is None:
+        _VERIFIED.pop(str(path), None)
+    else:
+        _VERIFIED[str(path)] = (sig, cache)
+    return cache, problem
+
+
+def _verify_files(path: Path) -> tuple[DayCache | None, str]:
     try:
         meta = json.loads((path / "meta.json").read_text())
         recs, step0 = meta["arrays"], int(meta["step0"])

@@ -129,6 +129,10 @@ def test_valid_cache_loads_silently_without_rebuild(built, monkeypatch, recwarn)
     assert set(meta["arrays"]) == set(FIELDS)
     assert meta["arrays"]["traj"]["shape"] == list(cache.traj.shape)
     assert meta["arrays"]["traj"]["dtype"] == "float32"
+    # hashed once per process: a second load with unchanged files does not read them again
+    with monkeypatch.context() as m:
+        m.setattr(store, "file_digest", lambda *a: pytest.fail("hashed again"))
+        assert load_or_build(day, pred, spec, progress=False) is cache
     rec = list_caches(verify_files=True)
     assert [(r["predictor"], r["day"], r["split"], r["status"]) for r in rec] == [
         ("cv", "T3", "all", "verified")]

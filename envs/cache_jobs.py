@@ -152,6 +152,7 @@ def build_job(job: CacheJob, progress: Callable[[int], None] | bool = False) -> 
 
 
 def _run_here(jobs: list[CacheJob], bar: Any) -> list[dict[str, Any]]:
+    _one_torch_thread()  # as in the workers: on a shared machine extra threads only spin
     out = []
     for job in jobs:
         out.append(build_job(job, bar.update if bar is not None else False))
@@ -169,6 +170,12 @@ def _report(bar: Any, job: CacheJob, row: dict[str, Any]) -> None:
 # --- worker processes --------------------------------------------------------------------
 
 _COUNTER: Any = None
+
+
+def _one_torch_thread() -> None:
+    torch = sys.modules.get("torch")  # only if a predictor loaded it
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def _init_worker(counter: Any, parent: int) -> None:

@@ -177,7 +177,8 @@ def load_or_build(
                           stacklevel=2)
         m = _members(day, members)
         t0, c0 = time.perf_counter(), time.process_time()
-        with _progress(progress, day, m, predictor, split_tag(day, members, split), path) as cb:
+        with (_progress(progress, day, m, predictor, split_tag(day, members, split), path) as cb,
+              _one_torch_thread()):
             arrays = build_day_cache(day, predictor, spec, m, progress=cb)
         meta = {
             "format": CACHE_FORMAT, "key": cache_key(day, predictor, spec, members),
@@ -346,6 +347,26 @@ def build_lock(path: Path, announce: bool = True) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """One torch thread while building (restored after).
+
+    The build's LSTM batches are small; on a shared machine a second thread mostly spins:
+    MIF-WLSTM with ``goal_slots = filter_goal_slots = 1`` on 06Sep's test split cost 81 ms
+    CPU per point with torch's default 2 threads under load, 4.5 ms with one.
+    """
+    torch = sys.modules.get("torch")  # only if a predictor loaded it
+    if torch is None:
+        yield
+        return
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
 
 
 @contextlib.contextmanager

@@ -404,7 +404,8 @@ def list_caches(verify_files: bool = False) -> list[dict[str, Any]]:
     for p in sorted(root.iterdir()) if root.is_dir() else []:
         if p.name.startswith(".") or not p.is_dir():
             continue
-        rec: dict[str, Any] = {"name": p.name, "path": str(p)}
+        rec: dict[str, Any] = {"name": p.name, "key": p.name.rsplit("-", 1)[-1][:8],
+                               "path": str(p)}
         try:
             meta = json.loads((p / "meta.json").read_text())
             rec.update(predictor=meta["predictor"].get("name"), day=meta["day"])

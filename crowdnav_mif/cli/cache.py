@@ -150,7 +150,7 @@ def _info(args: argparse.Namespace) -> int:
     if args.json:
         emit_json({"dir": str(forecasts_dir()), "caches": rows})
         return 0
-    keys = ("predictor", "day", "split", "tracks", "rows", "mb", "build_s", "status")
+    keys = ("predictor", "key", "day", "split", "tracks", "rows", "mb", "build_s", "status")
     print(f"{forecasts_dir()}: {len(rows)} cache(s)")
     if rows:
         print(markdown_table([{k: r.get(k, "") for k in keys} for r in rows], ".1f"))

@@ -218,7 +218,9 @@ def reactive_forecasts(source: Any, peds: ReactivePedestrians) -> Any:
     online, oracle (the recorded future) and no forecasts stay as they are.
     """
     if isinstance(source, CachedSource):
-        return ReactiveForecasts(source.predictor, source.spec, peds)
+        out = ReactiveForecasts(source.predictor, source.spec, peds)
+        out.members, out.split = source.members, source.split  # the split's cache folders
+        return out
     return source
 
 

@@ -58,9 +58,11 @@ def motion(kind: str, notes: list[str], weights_dir: str | None = None):
 VARIANTS: tuple[tuple[int, int], ...] = ((340, 340), (10, 10), (10, 3), (10, 1))
 
 
-def _steady(model, kind: str, tracks, n: int, slots: tuple[int, int], t_obs: int = 60):
+def _steady(model, kind: str, tracks, n: int, slots: tuple, t_obs: int = 60):
+    """``slots`` = (forecast slots, filter slots[, algorithm]) of one variant."""
+    extra = {"algorithm": slots[2]} if len(slots) > 2 else {}
     pred = make_predictor(f"mif-{kind}", motion=model, goal_slots=slots[0],
-                          filter_goal_slots=slots[1])
+                          filter_goal_slots=slots[1], **extra)
     pred.reset(np.random.default_rng(0))
     ids = np.arange(n)
     for t in range(t_obs):
@@ -108,6 +110,7 @@ def time_filters(model, kind: str, tracks, n: int, repeats: int, variants) -> li
         r = rec[v]
         out.append({
             "model": kind, "peds": n, "slots": f"{v[0]}/{v[1]}",
+            "algorithm": v[2] if len(v) > 2 else pred.config.get("algorithm"),
             "filter_cpu_ms": 1e3 * statistics.median(r["cf"]),
             "forecast20_cpu_ms": 1e3 * statistics.median(r["cp"]),
             "filter_wall_ms": 1e3 * statistics.median(r["tf"]),
@@ -154,9 +157,10 @@ def accuracy(model, kind: str, tracks, seeds: int, variants=VARIANTS, tau=10.0) 
 
 def add_speedups(rows: list[dict]) -> None:
     """Add ``speedup_vs_plain``: the plain (340/340) filter time over the row's, same run."""
-    plain = {(r["model"], r["peds"]): r["filter_cpu_ms"] for r in rows if r["slots"] == "340/340"}
+    plain = {(r["model"], r["peds"], r.get("algorithm")): r["filter_cpu_ms"] for r in rows
+             if r["slots"] == "340/340"}
     for r in rows:
-        base = plain.get((r["model"], r["peds"]))
+        base = plain.get((r["model"], r["peds"], r.get("algorithm")))
         r["speedup_vs_plain"] = round(base / r["filter_cpu_ms"], 1) if base else "n/a"
 
 
@@ -187,6 +191,8 @@ def main() -> None:
                     help="goal_slots/filter_goal_slots pairs timed")
     ap.add_argument("--wlstm-weights", default=None, help="dir with wlstm_{0,25,50,75}.pt")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--algorithms", default="paper,tuned",
+                    help="MIF algorithms of the speed variants (interleaved)")
     ap.add_argument("--taus", default="1,10", help="tau values of the accuracy comparison")
     ap.add_argument("--accuracy-variants", default="340/340,10/10,10/3,10/1",
                     help="goal_slots/filter_goal_slots pairs of the accuracy comparison")
@@ -201,7 +207,8 @@ def main() -> None:
         model = motion(kind, notes, args.wlstm_weights)
         if kind == "wlstm" and hasattr(model, "cache_key"):
             doc["wlstm_weights"] = model.cache_key()
-        variants = [tuple(int(x) for x in v.split("/")) for v in args.variants.split(",")]
+        variants = [(*(int(x) for x in v.split("/")), alg) for alg in args.algorithms.split(",")
+                    for v in args.variants.split(",")]
         for n in () if args.skip_speed else (1, 10):
             for r in time_filters(model, kind, long, n, args.repeats, variants):
                 print(json.dumps(r), flush=True)

@@ -9,6 +9,9 @@ steps), the mean AOE over 20 steps of:
   observed step): the MIF's forecast if its top-1 intention were always right;
 * the same toward the track's true last point with the heuristic time-to-go, and with the
   true remaining steps (Table III's inputs, here scored over 20 steps only);
+* the tuned MIF's choices (``algorithm="tuned"``): goals from the empirical end-point
+  distribution with the learned time-to-go (``crowdnav_mif/weights/goal_stats.json``),
+  without and with the 30-step constant-velocity anchoring;
 
 and the ratio of the heuristic time-to-go to the true remaining steps. Validation split by
 default (a diagnostic, not a test-split figure).
@@ -31,6 +34,7 @@ from crowdnav_mif.data.splits import project_split
 from crowdnav_mif.evaluation.windows import WindowSpec
 from crowdnav_mif.forum import REGION_CENTRES, sample_in_regions
 from crowdnav_mif.predictors import make_predictor
+from crowdnav_mif.predictors.goal_stats import GoalStats
 from crowdnav_mif.predictors.ilm import ILMModel, time_to_go
 from crowdnav_mif.predictors.wlstm import WLSTMModel
 
@@ -56,8 +60,11 @@ def main() -> None:
     baselines = {n: make_predictor(n) for n in ("cv", "lm")}
     rng = np.random.default_rng(args.seed)
     k = args.goal_samples
+    stats = GoalStats.load()
+    anchor = 30  # [steps] the tuned MIF's anchor_steps
+    blend = np.minimum(np.arange(1, 21) / anchor, 1.0)[None, :, None]
     err: dict[str, list[float]] = {}
-    ratio = []
+    ratio, ratio_learned = [], []
     for tr in tracks:
         for cut in spec.cuts(tr.n):
             h, truth = tr.xy[:cut], tr.xy[cut : cut + 20]
@@ -69,7 +76,16 @@ def main() -> None:
             t_goal = int(time_to_go(h, tr.xy[-1][None])[0])
             t_true = tr.n - cut
             ratio.append(t_heur / t_true)
+            g_emp = stats.goals.sample(np.full(k, tr.intention), rng)
+            t_learned = stats.time_to_go.predict(h, g_emp)
+            ratio_learned.append(float(np.median(t_learned)) / t_true)
+            cv = h[-1] + np.arange(1, 21)[:, None] * (h[-1] - h[-3]) / 2
             for name, m in models.items():
+                tuned = m.predict_future([h] * k, g_emp, t_learned, max_steps=20)
+                err.setdefault(f"{name}, true region, empirical goals, learned T_g",
+                               []).append(aoe(tuned, truth))
+                err.setdefault(f"{name}, the same + CV anchor {anchor} steps", []).append(
+                    aoe(cv[None] + blend * (tuned - cv[None]), truth))
                 rows = {
                     f"{name}, true region, heuristic T_g":
                         m.predict_future([h] * k, goals, np.full(k, t_heur), max_steps=20),
@@ -82,16 +98,20 @@ def main() -> None:
                     err.setdefault(label, []).append(aoe(f, truth))
     table = [{"forecast": n, "mean AOE 2 s [m]": round(float(np.mean(v)), 3),
               "windows": len(v)} for n, v in err.items()]
-    r = np.asarray(ratio)
+    r, rl = np.asarray(ratio), np.asarray(ratio_learned)
     doc = {"split": args.split, "tracks": len(tracks), "table": table,
            "t_go_heuristic_over_true": {"median": float(np.median(r)), "mean": float(r.mean()),
-                                        "share_below_1": float((r < 1).mean())}}
+                                        "share_below_1": float((r < 1).mean())},
+           "t_go_learned_over_true": {"median": float(np.median(rl)), "mean": float(rl.mean()),
+                                      "share_below_1": float((rl < 1).mean())}}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "diag_given_intention.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
     md = (f"{args.split} split, first {len(tracks)} tracks\n\n{markdown_table(table)}\n\n"
           f"heuristic T_g / true remaining steps: median {np.median(r):.3f}, mean "
-          f"{r.mean():.3f}, below 1 in {100 * (r < 1).mean():.1f} % of windows\n")
+          f"{r.mean():.3f}, below 1 in {100 * (r < 1).mean():.1f} % of windows\n"
+          f"learned T_g (median over the goal samples) / true: median {np.median(rl):.3f}, "
+          f"mean {rl.mean():.3f}, below 1 in {100 * (rl < 1).mean():.1f} % of windows\n")
     (out / "diag_given_intention.md").write_text(md, encoding="utf-8")
     print(md)
 

@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "data",  # data info / plot / download
     "train_predictor",  # train-wlstm / train-lstm / train-ilstm
     "eval_predictors",  # eval-predictors
+    "fit_goal_stats",  # fit-goal-stats
     "render",  # render-episode
     "agents",  # train / evaluate / benchmark
 )

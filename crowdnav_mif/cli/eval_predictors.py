@@ -50,6 +50,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="processes for the filtering part (default 2; 1 = in-process)")
     p.add_argument("--wlstm-weights", default=None, metavar="DIR",
                    help="directory with wlstm_{0,25,50,75}.pt (default: the shipped weights)")
+    p.add_argument("--algorithm", default=None, choices=("paper", "tuned"),
+                   help="MIF algorithm: paper (Algorithm 2 as published: Tables I-III) or "
+                   "tuned (learned time-to-go, empirical goals, CV anchoring); default: the "
+                   "predictor's (mif-wlstm: tuned, mif-ilm: paper)")
+    p.add_argument("--time-to-go", default=None, choices=("heuristic", "learned"),
+                   help="override the algorithm's time-to-go")
+    p.add_argument("--goal-sampling", default=None, choices=("uniform", "empirical"),
+                   help="override the algorithm's goal sampling")
+    p.add_argument("--anchor-steps", type=int, default=None, metavar="N",
+                   help="override the algorithm's CV anchoring [steps] (0 = off)")
     add_data_flag(p)
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -64,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"unknown part(s): {', '.join(sorted(bad))}")
     if set(args.imm) - {"on", "off"}:
         raise CLIError("--imm takes on,off")
+    if args.anchor_steps is not None and args.anchor_steps < 0:
+        raise CLIError("--anchor-steps must be >= 0")
     if args.max_tracks is not None and args.max_tracks < 1:
         raise CLIError("--max-tracks must be >= 1")
     cfg = EvalConfig(
@@ -72,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
         parts=args.parts, concurrency=args.concurrency, stride=args.stride,
         goal_slots=args.goal_slots, filter_goal_slots=args.filter_goal_slots,
         threads=args.threads, workers=args.workers, wlstm_weights=args.wlstm_weights,
+        mif_options={k: v for k, v in (
+            ("algorithm", args.algorithm), ("time_to_go", args.time_to_go),
+            ("goal_sampling", args.goal_sampling), ("anchor_steps", args.anchor_steps))
+            if v is not None},
     )
     doc = run_all(cfg, Path(args.out), args.data)
     if args.json:

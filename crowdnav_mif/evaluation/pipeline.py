@@ -38,6 +38,8 @@ class EvalConfig:
         threads: torch threads (1 is fastest on a shared, loaded machine).
         workers: processes of the filtering part (tracks interleaved; 1 = in-process).
         wlstm_weights: directory with wlstm_{0,25,50,75}.pt (None = the shipped weights).
+        mif_options: further MIF config (``algorithm``, ``time_to_go``, ``goal_sampling``,
+            ``anchor_steps``); empty = each predictor's defaults.
     """
 
     split: str = "test"
@@ -55,6 +57,7 @@ class EvalConfig:
     threads: int = 1
     workers: int = 2
     wlstm_weights: str | None = None
+    mif_options: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
 
@@ -131,7 +134,7 @@ def build_predictors(cfg: EvalConfig) -> dict[str, Predictor]:
             for imm in cfg.imm:
                 preds[report.mif_name(model, tau, imm)] = make_predictor(
                     f"mif-{model}", motion=motion, tau=tau, p_mutation=0.01 if imm else 0.0,
-                    nti=34, **slots,
+                    nti=34, **slots, **cfg.mif_options,
                 )
     return preds
 

@@ -97,6 +97,13 @@ class Prediction:
         )
 
 
+def check_horizon(horizon: Any) -> int:
+    """``horizon`` as an int >= 1 [steps]; a clear ``ValueError`` otherwise."""
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1 [steps], got {horizon!r}")
+    return int(horizon)
+
+
 def uniform_belief(n_peds: int) -> np.ndarray:
     """Uniform belief over the 34 intentions, shape (n_peds, 34)."""
     return np.full((n_peds, N_INTENTIONS), 1.0 / N_INTENTIONS)
@@ -220,7 +227,8 @@ class Predictor(ABC):
         return self._hist[int(pid)].view()
 
     def predict(self, horizon: int) -> Prediction:
-        """Forecast ``horizon`` steps for the pedestrians of the last update."""
+        """Forecast ``horizon`` steps (int >= 1) for the pedestrians of the last update."""
+        horizon = check_horizon(horizon)
         if len(self._ids) == 0:
             return Prediction.empty(horizon, self.n_samples)
         hists = [self.history(k) for k in self._ids.tolist()]

@@ -43,9 +43,17 @@ def time_to_go(history: np.ndarray, targets: np.ndarray, dt: float = 0.1) -> np.
     Returns:
         int64 array (n,), clipped to [MIN_T_GO, MAX_T_GO].
     """
-    dist = np.linalg.norm(np.asarray(targets, np.float64) - history[-1], axis=-1)
-    t = np.rint(dist / mean_step(history, dt)).astype(np.int64)
-    return np.clip(t, MIN_T_GO, MAX_T_GO)
+    with np.errstate(over="ignore", invalid="ignore"):
+        dist = np.linalg.norm(np.asarray(targets, np.float64) - history[-1], axis=-1)
+        ratio = dist / mean_step(history, dt)
+    if not np.all(np.isfinite(ratio)):  # e.g. coordinates of 1e200 m: inf / inf
+        from crowdnav_mif.predictors.base import PredictorError
+
+        raise PredictorError(
+            "time-to-go is not finite (observed positions too large: "
+            f"last point {history[-1].tolist()} m)"
+        )
+    return np.clip(np.rint(ratio), MIN_T_GO, MAX_T_GO).astype(np.int64)
 
 
 def ilm_future(

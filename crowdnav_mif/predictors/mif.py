@@ -51,9 +51,11 @@ from crowdnav_mif.predictors.base import (
     Prediction,
     Predictor,
     PredictorError,
+    check_horizon,
     register_predictor,
     uniform_belief,
 )
+from crowdnav_mif.predictors.goal_stats import GoalStats
 from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
 
 #: default ``filter_goal_slots`` per motion-model name (others: 10). With the WLSTM, 3 goal
@@ -62,6 +64,23 @@ from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
 #: computation or better (docs/mif.md, "Plain vs deduplicated accuracy"); the ILM is cheap
 #: enough for 10.
 FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
+
+#: the choices an ``algorithm`` name stands for (keys left None in the config take these).
+#: "paper" is Algorithm 2 as published (heuristic time-to-go to the region centre, goals
+#: uniform in the region, no anchoring): Tables I-III. "tuned" uses the statistics fitted on
+#: the train split (:mod:`.goal_stats`) and blends the first ``anchor_steps`` of each
+#: forecast from constant velocity into the intention-driven one (docs/mif.md, "Tuned
+#: MIF"; chosen on the validation split).
+ALGORITHMS: dict[str, dict[str, Any]] = {
+    "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
+              "intention_prior": "uniform", "anchor": "cv"},
+    "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 30,
+              "intention_prior": "uniform", "anchor": "cv"},
+}
+TIME_TO_GO = ("heuristic", "learned")
+GOAL_SAMPLING = ("uniform", "empirical")
+INTENTION_PRIOR = ("uniform", "empirical")
+ANCHORS = ("cv", "lstm")
 
 
 def make_motion_model(
@@ -136,6 +155,7 @@ class MIFPredictor(Predictor):
         self.name = f"mif-{c['motion_model']}"
         if not 0.0 <= float(c["p_mutation"]) <= 1.0:
             raise ValueError(f"p_mutation must be in [0, 1], got {c['p_mutation']}")
+        self._resolve_algorithm(c)
         self.motion: MotionModel = (
             motion if motion is not None else make_motion_model(c["motion_model"], c["device"])
         )
@@ -143,6 +163,23 @@ class MIFPredictor(Predictor):
             c["filter_goal_slots"] = FILTER_GOAL_SLOTS.get(getattr(self.motion, "name", ""), 10)
         if min(int(c[k]) for k in ("n_particles", "goal_slots", "filter_goal_slots", "t_f")) < 1:
             raise ValueError("n_particles, goal_slots, filter_goal_slots and t_f must be >= 1")
+        self.goal_stats: GoalStats | None = None
+        if "learned" in (c["time_to_go"],) or "empirical" in (c["goal_sampling"],
+                                                              c["intention_prior"]):
+            self.goal_stats = GoalStats.load(c["goal_stats"])
+        self._anchor_model: Predictor | None = None
+        if c["anchor"] == "lstm" and int(c["anchor_steps"]) > 0:
+            from crowdnav_mif.predictors.base import make_predictor
+
+            self._anchor_model = make_predictor("lstm", device=c["device"])
+        #: prior over the intentions (34,), None = uniform (the paper's stratified start)
+        self.prior: np.ndarray | None = None
+        if c["intention_prior"] == "empirical" and self.goal_stats is not None:
+            share = float(c["prior_uniform_share"])
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"prior_uniform_share must be in [0, 1], got {share}")
+            counts = self.goal_stats.goals.counts.astype(np.float64)
+            self.prior = (1 - share) * counts / counts.sum() + share / N_INTENTIONS
         self._state: dict[int, ParticleState] = {}
         self._cache: tuple[tuple[int, int, bytes], Prediction] | None = None
         self._n_updates = 0
@@ -169,13 +206,50 @@ class MIFPredictor(Predictor):
             # motion model (WLSTM 3, otherwise 10)
             "filter_goal_slots": None,
             "max_row_steps": 400_000,  # rows x T_g per motion-model call (memory bound)
+            # "paper" | "tuned": the defaults of the next three keys (ALGORITHMS)
+            "algorithm": "paper",
+            "time_to_go": None,  # "heuristic" (Algorithm 2) | "learned" (goal_stats)
+            "goal_sampling": None,  # "uniform" in the region | "empirical" end points
+            "anchor_steps": None,  # [steps] CV -> intention blend of forecasts; 0 = off
+            "anchor": None,  # "cv" (observed velocity) | "lstm" (the shipped LSTM baseline)
+            "anchor_window": 2,  # [steps] velocity estimate of the CV anchor (as ``cv``)
+            "goal_stats": None,  # path of the fitted statistics; None = shipped file
+            # prior over intentions (initial particles, mutation targets): "uniform" (paper)
+            # or "empirical" = the train split's end-point share per region mixed with
+            # ``prior_uniform_share`` of the uniform prior
+            "intention_prior": None,
+            "prior_uniform_share": 0.5,
         }
+
+    @staticmethod
+    def _resolve_algorithm(c: dict[str, Any]) -> None:
+        """Fill the keys left None from ``ALGORITHMS[c["algorithm"]]``; check the values."""
+        if c["algorithm"] not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {sorted(ALGORITHMS)}, "
+                             f"got {c['algorithm']!r}")
+        for key, value in ALGORITHMS[c["algorithm"]].items():
+            if c[key] is None:
+                c[key] = value
+        for key, allowed in (("time_to_go", TIME_TO_GO), ("goal_sampling", GOAL_SAMPLING),
+                             ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS)):
+            if c[key] not in allowed:
+                raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
+        for key in ("anchor_steps", "anchor_window"):
+            v = c[key]
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (
+                    0 if key == "anchor_steps" else 1):
+                raise ValueError(f"{key} must be an integer >= "
+                                 f"{0 if key == 'anchor_steps' else 1}, got {v!r}")
 
     def cache_key(self) -> dict[str, Any]:
         """Name, config and the motion model's weight digests."""
         key = super().cache_key()
         mk = getattr(self.motion, "cache_key", None)
         key["motion"] = mk() if callable(mk) else {"name": getattr(self.motion, "name", "?")}
+        if self.goal_stats is not None:
+            key["goal_stats"] = self.goal_stats.digest()
+        if self._anchor_model is not None:
+            key["anchor_model"] = self._anchor_model.cache_key()
         return key
 
     @property
@@ -195,7 +269,13 @@ class MIFPredictor(Predictor):
 
     def _new_state(self) -> ParticleState:
         m = self.n_samples
-        intention = np.sort(np.arange(m, dtype=np.int64) % N_INTENTIONS)
+        if self.prior is None:
+            intention = np.sort(np.arange(m, dtype=np.int64) % N_INTENTIONS)
+        else:  # stratified quantiles of the prior (deterministic, sorted)
+            cdf = np.cumsum(self.prior)
+            u = (np.arange(m) + 0.5) / m
+            intention = np.minimum(np.searchsorted(cdf, u * cdf[-1], side="right"),
+                                   N_INTENTIONS - 1).astype(np.int64)
         belief = np.bincount(intention, minlength=N_INTENTIONS) / m
         return ParticleState(intention=intention, belief=belief)
 
@@ -237,8 +317,16 @@ class MIFPredictor(Predictor):
         key = intention * k + (positions % k)
         uniq, inverse = np.unique(key, return_inverse=True)
         regions = uniq // k
-        goals.append(sample_in_regions(regions, self.rng))
-        t_go.append(time_to_go(history, REGION_CENTRES, self.dt)[regions])
+        c, gs = self.config, self.goal_stats
+        if c["goal_sampling"] == "empirical" and gs is not None:
+            g = gs.goals.sample(regions, self.rng)
+        else:
+            g = sample_in_regions(regions, self.rng)
+        goals.append(g)
+        if c["time_to_go"] == "learned" and gs is not None:
+            t_go.append(gs.time_to_go.predict(history, g))
+        else:
+            t_go.append(time_to_go(history, REGION_CENTRES, self.dt)[regions])
         return _Rows(inverse=inverse.reshape(-1), n=len(uniq))
 
     def _call_model(
@@ -292,6 +380,9 @@ class MIFPredictor(Predictor):
         for pid, r in zip(pids, rows, strict=True):
             truth = self.history(pid)[-t_f:]
             err = np.linalg.norm(pred[offset : offset + r.n] - truth, axis=-1).mean(axis=1)
+            if not np.all(np.isfinite(err)):
+                raise PredictorError(f"filter errors of pedestrian {pid} are not finite "
+                                     "(observed positions too large)")
             offset += r.n
             self._step_particles(self._state[pid], err[r.inverse])
 
@@ -303,11 +394,22 @@ class MIFPredictor(Predictor):
         p = float(self.config["p_mutation"])
         if p > 0:
             hit = rng.random(m) < p
-            shift = rng.integers(1, N_INTENTIONS, size=int(hit.sum()))
-            intention[hit] = (intention[hit] + shift) % N_INTENTIONS
+            if self.prior is None:
+                shift = rng.integers(1, N_INTENTIONS, size=int(hit.sum()))
+                intention[hit] = (intention[hit] + shift) % N_INTENTIONS
+            else:
+                intention[hit] = self._mutate_by_prior(intention[hit], rng)
         st.intention = np.sort(intention)
         st.belief = np.bincount(st.intention, minlength=N_INTENTIONS) / m
         st.iterations += 1
+
+    def _mutate_by_prior(self, current: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """New intentions for mutating particles: the prior restricted to the other 33."""
+        p = np.broadcast_to(self.prior, (len(current), N_INTENTIONS)).copy()
+        p[np.arange(len(current)), current] = 0.0
+        cdf = np.cumsum(p, axis=1)
+        u = rng.random(len(current)) * cdf[:, -1]
+        return np.minimum((cdf <= u[:, None]).sum(axis=1), N_INTENTIONS - 1).astype(np.int64)
 
     # --- forecasts ---------------------------------------------------------------------------
 
@@ -321,7 +423,8 @@ class MIFPredictor(Predictor):
 
     def predict(self, horizon: int) -> Prediction:
         """Forecast ``horizon`` steps; cached until the next update (it draws goals)."""
-        key = (self._n_updates, int(horizon), self._ids.tobytes())
+        horizon = check_horizon(horizon)
+        key = (self._n_updates, horizon, self._ids.tobytes())
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         pred = super().predict(horizon)
@@ -354,8 +457,32 @@ class MIFPredictor(Predictor):
             intention[i] = self._state[pid].intention[s][pad]
             weights[i, : len(s)] = 1.0 / len(s)
             offset += r.n
+        if int(self.config["anchor_steps"]) > 0:
+            self._anchor(positions, histories)
         belief = np.stack([self._state[p].belief for p in ids.tolist()]) if n else uniform_belief(0)
         return Prediction(ids.copy(), positions, weights, intention, belief)
+
+    def _anchor(self, positions: np.ndarray, histories: list[np.ndarray]) -> None:
+        """Blend the first ``anchor_steps`` from constant velocity into the forecast, in place.
+
+        ``x_k = cv_k + a_k (f_k - cv_k)`` with ``a_k = min(k / anchor_steps, 1)``: the first
+        steps follow the observed velocity (over ``anchor_window`` steps, as ``cv``), later
+        ones the intention-driven forecast ``f`` (positions (n, S, H, 2) [m]).
+        """
+        horizon, w = positions.shape[2], int(self.config["anchor_window"])
+        k = np.arange(1, horizon + 1, dtype=np.float64)
+        a = np.minimum(k / int(self.config["anchor_steps"]), 1.0)[None, :, None]
+        if self._anchor_model is not None:
+            ids = np.arange(len(histories), dtype=np.int64)
+            ref = self._anchor_model._predict(ids, histories, horizon).positions[:, 0]
+        else:
+            ref = np.empty((len(histories), horizon, 2))
+            for i, h in enumerate(histories):
+                j = min(w, len(h) - 1)
+                v = (h[-1] - h[-1 - j]) / j if j > 0 else np.zeros(2)
+                ref[i] = h[-1] + k[:, None] * v
+        for i in range(len(histories)):
+            positions[i] = ref[i] + a * (positions[i] - ref[i])
 
 
 register_predictor("mif-ilm")(MIFPredictor)

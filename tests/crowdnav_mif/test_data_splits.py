@@ -60,7 +60,9 @@ def test_by_day_split() -> None:
 
 
 def test_split_errors() -> None:
-    with pytest.raises(ValueError, match="unknown split mode 'x' \\(known: random, by-day, by-time\\)"):
+    with pytest.raises(
+        ValueError, match="unknown split mode 'x' \\(known: random, by-day, by-time\\)"
+    ):
         split_tracks(TRACKS, mode="x")
     with pytest.raises(ValueError, match="test_frac must be in \\[0, 1\\), got 1.5"):
         split_tracks(TRACKS, test_frac=1.5)

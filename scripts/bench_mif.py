@@ -59,8 +59,17 @@ VARIANTS: tuple[tuple[int, int], ...] = ((340, 340), (10, 10), (10, 3), (10, 1))
 
 
 def _steady(model, kind: str, tracks, n: int, slots: tuple, t_obs: int = 60):
-    """``slots`` = (forecast slots, filter slots[, algorithm]) of one variant."""
-    extra = {"algorithm": slots[2]} if len(slots) > 2 else {}
+    """``slots`` = (forecast slots, filter slots[, algorithm]) of one variant.
+
+    The algorithm may carry overrides: ``"paper+time_to_go=learned+anchor_steps=30"``.
+    """
+    extra: dict = {}
+    if len(slots) > 2:
+        name, *overrides = slots[2].split("+")
+        extra = {"algorithm": name}
+        for kv in overrides:
+            k, v = kv.split("=")
+            extra[k] = int(v) if v.isdigit() else v
     pred = make_predictor(f"mif-{kind}", motion=model, goal_slots=slots[0],
                           filter_goal_slots=slots[1], **extra)
     pred.reset(np.random.default_rng(0))
@@ -192,7 +201,8 @@ def main() -> None:
     ap.add_argument("--wlstm-weights", default=None, help="dir with wlstm_{0,25,50,75}.pt")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--algorithms", default="paper,tuned",
-                    help="MIF algorithms of the speed variants (interleaved)")
+                    help="MIF algorithms of the speed variants (interleaved), each optionally "
+                    "with overrides: paper+time_to_go=learned")
     ap.add_argument("--taus", default="1,10", help="tau values of the accuracy comparison")
     ap.add_argument("--accuracy-variants", default="340/340,10/10,10/3,10/1",
                     help="goal_slots/filter_goal_slots pairs of the accuracy comparison")

@@ -179,6 +179,8 @@ def run_all(cfg: EvalConfig, out: Path, data: str | None = None) -> dict[str, An
         sections.append(("Table III: goal and time-to-go given (rest of the track)", "", rows))
     if "filter" in cfg.parts or "figures" in cfg.parts:
         preds = build_predictors(cfg)
+        # the resolved config of every predictor (algorithm choices, digests) with the results
+        doc["predictors"] = {k: p.cache_key() for k, p in preds.items()}
     if "filter" in cfg.parts:
         run = _run_filter(cfg, tracks, preds, doc)
         sections += _filter_sections(cfg, run, preds, doc, out)

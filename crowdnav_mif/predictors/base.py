@@ -285,7 +285,8 @@ _BUILTIN: dict[str, str] = {
 _REGISTRY: dict[str, type[Predictor]] = {}
 _PRESETS: dict[str, dict[str, Any]] = {
     "mif-ilm": {"motion_model": "ilm"},
-    "mif-wlstm": {"motion_model": "wlstm"},
+    # the tuned algorithm (docs/mif.md, "Tuned MIF"); algorithm="paper" = Algorithm 2 as published
+    "mif-wlstm": {"motion_model": "wlstm", "algorithm": "tuned"},
 }
 
 

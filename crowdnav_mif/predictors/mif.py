@@ -73,9 +73,9 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 #: MIF"; chosen on the validation split).
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
-              "intention_prior": "uniform", "anchor": "cv"},
-    "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 30,
-              "intention_prior": "uniform", "anchor": "cv"},
+              "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0},
+    "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
+              "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0},
 }
 TIME_TO_GO = ("heuristic", "learned")
 GOAL_SAMPLING = ("uniform", "empirical")
@@ -213,6 +213,10 @@ class MIFPredictor(Predictor):
             "anchor_steps": None,  # [steps] CV -> intention blend of forecasts; 0 = off
             "anchor": None,  # "cv" (observed velocity) | "lstm" (the shipped LSTM baseline)
             "anchor_window": 2,  # [steps] velocity estimate of the CV anchor (as ``cv``)
+            # exponent g of the belief confidence c (mass of the top intention and its two ring
+            # neighbours): the intention-driven share is min(k / anchor_steps, 1) * c^g;
+            # 0 = off (the full share after anchor_steps)
+            "anchor_confidence": None,
             "goal_stats": None,  # path of the fitted statistics; None = shipped file
             # prior over intentions (initial particles, mutation targets): "uniform" (paper)
             # or "empirical" = the train split's end-point share per region mixed with
@@ -234,6 +238,8 @@ class MIFPredictor(Predictor):
                              ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS)):
             if c[key] not in allowed:
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
+        if not float(c["anchor_confidence"]) >= 0:
+            raise ValueError(f"anchor_confidence must be >= 0, got {c['anchor_confidence']!r}")
         for key in ("anchor_steps", "anchor_window"):
             v = c[key]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (
@@ -458,16 +464,21 @@ class MIFPredictor(Predictor):
             weights[i, : len(s)] = 1.0 / len(s)
             offset += r.n
         if int(self.config["anchor_steps"]) > 0:
-            self._anchor(positions, histories)
+            self._anchor(positions, histories, [self._state[p].belief for p in ids.tolist()])
         belief = np.stack([self._state[p].belief for p in ids.tolist()]) if n else uniform_belief(0)
         return Prediction(ids.copy(), positions, weights, intention, belief)
 
-    def _anchor(self, positions: np.ndarray, histories: list[np.ndarray]) -> None:
+    def _anchor(
+        self, positions: np.ndarray, histories: list[np.ndarray], beliefs: list[np.ndarray]
+    ) -> None:
         """Blend the first ``anchor_steps`` from constant velocity into the forecast, in place.
 
-        ``x_k = cv_k + a_k (f_k - cv_k)`` with ``a_k = min(k / anchor_steps, 1)``: the first
-        steps follow the observed velocity (over ``anchor_window`` steps, as ``cv``), later
-        ones the intention-driven forecast ``f`` (positions (n, S, H, 2) [m]).
+        ``x_k = r_k + a_k (f_k - r_k)`` with ``a_k = min(k / anchor_steps, 1) c^g``: the first
+        steps follow the reference ``r`` (constant velocity over ``anchor_window`` steps, as
+        ``cv``, or the LSTM baseline), later ones the intention-driven forecast ``f``
+        (positions (n, S, H, 2) [m]). ``c`` is the belief's confidence (the mass of the top
+        intention and its ring neighbours), ``g = anchor_confidence`` (0: ``c^g = 1``): an
+        undecided filter leans on the reference longer.
         """
         horizon, w = positions.shape[2], int(self.config["anchor_window"])
         k = np.arange(1, horizon + 1, dtype=np.float64)
@@ -481,8 +492,15 @@ class MIFPredictor(Predictor):
                 j = min(w, len(h) - 1)
                 v = (h[-1] - h[-1 - j]) / j if j > 0 else np.zeros(2)
                 ref[i] = h[-1] + k[:, None] * v
+        g = float(self.config["anchor_confidence"])
         for i in range(len(histories)):
-            positions[i] = ref[i] + a * (positions[i] - ref[i])
+            share = a
+            if g > 0:
+                b = beliefs[i]
+                top = int(np.argmax(b))
+                conf = float(b[[top - 1, top, (top + 1) % N_INTENTIONS]].sum())
+                share = a * min(conf, 1.0) ** g
+            positions[i] = ref[i] + share * (positions[i] - ref[i])
 
 
 register_predictor("mif-ilm")(MIFPredictor)

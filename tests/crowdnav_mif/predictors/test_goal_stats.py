@@ -212,3 +212,25 @@ def test_empirical_intention_prior_initialises_and_mutates_by_the_prior():
     # mutants of a rare region land by the prior over the others
     freq = np.bincount(new, minlength=34) / len(new)
     assert freq[int(np.argmax(prior))] > freq[int(np.argmin(prior))]
+
+
+@pytest.mark.parametrize(("name", "expect"), [
+    ("mif-ilm", (227333.6125669984, 2086572.3208260464, [10, 21], 0.9941176470588236)),
+    ("mif-wlstm", (218524.68726739028, 1932128.334198464, [11, 21], 1.0)),
+])
+def test_paper_algorithm_reproduces_the_code_before_the_tuned_options(name, expect):
+    """Fingerprint of a forecast computed by the MIF before ``algorithm`` existed."""
+    from crowdnav_mif.predictors.wlstm import WLSTMModel
+
+    motion = {"motion": WLSTMModel.untrained(seed=0)} if name == "mif-wlstm" else {}
+    p = make_predictor(name, algorithm="paper", **motion)
+    p.reset(np.random.default_rng(0))
+    t = np.arange(60)
+    xy = np.stack([3.0 + 0.11 * t, 6.0 + 0.5 * np.sin(t / 15.0)], axis=1)
+    for pt in xy:
+        p.update([0, 1], np.stack([pt, pt[::-1] + 1.0]))
+    pr = p.predict(20)
+    assert float(pr.positions.sum()) == pytest.approx(expect[0], rel=1e-7)
+    assert float((pr.positions ** 2).sum()) == pytest.approx(expect[1], rel=1e-7)
+    assert np.argmax(pr.belief, 1).tolist() == expect[2]
+    assert float(pr.belief.max()) == pytest.approx(expect[3])

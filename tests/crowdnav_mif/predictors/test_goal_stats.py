@@ -234,3 +234,42 @@ def test_paper_algorithm_reproduces_the_code_before_the_tuned_options(name, expe
     assert float((pr.positions ** 2).sum()) == pytest.approx(expect[1], rel=1e-7)
     assert np.argmax(pr.belief, 1).tolist() == expect[2]
     assert float(pr.belief.max()) == pytest.approx(expect[3])
+
+
+def test_anchor_confidence_scales_the_intention_share():
+    xy = _straight()
+    out, beliefs = {}, {}
+    for g in (0.0, 1.0):
+        p = make_predictor("mif-ilm", anchor_steps=10, anchor_confidence=g)
+        p.reset(np.random.default_rng(0))
+        for pt in xy:
+            p.update([0], pt[None])
+        pr = p.predict(20)
+        out[g], beliefs[g] = pr.positions[0], pr.belief[0]
+    p0 = make_predictor("mif-ilm")
+    p0.reset(np.random.default_rng(0))
+    for pt in xy:
+        p0.update([0], pt[None])
+    raw = p0.predict(20).positions[0]
+    b = beliefs[1.0]
+    top = int(np.argmax(b))
+    conf = b[[top - 1, top, (top + 1) % 34]].sum()
+    cv = xy[-1] + np.arange(1, 21)[:, None] * (xy[-1] - xy[-2])
+    a = np.minimum(np.arange(1, 21) / 10, 1.0)[None, :, None]
+    assert np.allclose(out[1.0], cv + a * conf * (raw - cv))
+    assert np.allclose(out[0.0], cv + a * (raw - cv))
+
+
+def test_lstm_anchor_starts_from_the_lstm_forecast():
+    xy = _straight()
+    p = make_predictor("mif-ilm", anchor="lstm", anchor_steps=1000)
+    p.reset(np.random.default_rng(0))
+    lstm = make_predictor("lstm")
+    lstm.reset(np.random.default_rng(0))
+    for pt in xy:
+        p.update([0], pt[None])
+        lstm.update([0], pt[None])
+    got, ref = p.predict(5).positions[0], lstm.predict(5).positions[0, 0]
+    # 1/1000 of the intention-driven forecast at step 1: within a few mm of the LSTM's
+    assert np.abs(got[:, 0] - ref[0]).max() < 0.01
+    assert "anchor_model" in p.cache_key()

@@ -238,6 +238,8 @@ def _verify_files(path: Path) -> tuple[DayCache | None, str]:
         return None, "metadata missing or unreadable"
     if meta.get("format") != CACHE_FORMAT:
         return None, f"format {meta.get('format')!r}, expected {CACHE_FORMAT}"
+    if meta.get("meta_sha256") != meta_digest(meta):  # step0 and the records are trusted
+        return None, "metadata checksum mismatch"
     try:
         arrs = {f: _load_array(path, f, recs[f]) for f in FIELDS}
         _check_contents(arrs)
@@ -246,6 +248,12 @@ def _verify_files(path: Path) -> tuple[DayCache | None, str]:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         return None, str(exc) or type(exc).__name__
     return DayCache(step0=step0, **arrs), ""
+
+
+def meta_digest(meta: dict[str, Any]) -> str:
+    """SHA-256 of the metadata without its own digest (canonical JSON)."""
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
 def _load_array(path: Path, field: str, rec: dict[str, Any]) -> np.ndarray:
@@ -297,7 +305,9 @@ def write_atomic(path: Path, arrays: dict[str, Any], meta: dict[str, Any]) -> No
             recs[f] = {"sha256": file_digest(tmp / f"{f}.npy"), "shape": list(a.shape),
                        "dtype": str(a.dtype)}
         meta = {**meta, "step0": int(arrays["step0"]), "arrays": recs}
-        (tmp / "meta.json").write_text(json.dumps(meta, sort_keys=True, default=str))
+        meta = json.loads(json.dumps(meta, sort_keys=True, default=str))
+        meta["meta_sha256"] = meta_digest(meta)
+        (tmp / "meta.json").write_text(json.dumps(meta, sort_keys=True))
         _replace_dir(tmp, path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

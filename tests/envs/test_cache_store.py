@@ -21,6 +21,7 @@ from envs.cache_store import (
     cache_path,
     list_caches,
     load_or_build,
+    meta_digest,
     verify,
 )
 from envs.crowd import DayReplay, ReplayCrowd, SplitSpec
@@ -75,6 +76,7 @@ def _nan_with_valid_checksum(path: Path) -> None:
     np.save(path / "traj.npy", traj)
     meta = json.loads((path / "meta.json").read_text())
     meta["arrays"]["traj"]["sha256"] = file_digest(path / "traj.npy")
+    meta["meta_sha256"] = meta_digest(meta)
     (path / "meta.json").write_text(json.dumps(meta))
 
 
@@ -86,10 +88,18 @@ def _bad_prob_with_valid_checksum(path: Path) -> None:
     np.save(path / "prob.npy", prob)
     meta = json.loads((path / "meta.json").read_text())
     meta["arrays"]["prob"]["sha256"] = file_digest(path / "prob.npy")
+    meta["meta_sha256"] = meta_digest(meta)
+    (path / "meta.json").write_text(json.dumps(meta))
+
+
+def _edit_step0(path: Path) -> None:
+    meta = json.loads((path / "meta.json").read_text())
+    meta["step0"] += 2  # every forecast one step off: the arrays' checksums still match
     (path / "meta.json").write_text(json.dumps(meta))
 
 
 CORRUPTIONS = {
+    "step0 edited": (_edit_step0, "metadata checksum mismatch"),
     "bit flip": (_flip_bit, "traj.npy: checksum mismatch"),
     "truncated": (_truncate, "prob.npy: checksum mismatch"),
     "shuffled rows": (_shuffle_rows, "ped.npy: checksum mismatch"),

@@ -1,6 +1,10 @@
 """Non-learned baseline policies, reading the world through ``env.unwrapped.scene()``.
 
+- ``stay``: never moves (the floor of the benchmark: every collision it has is a pedestrian
+  walking into it).
 - ``straight``: head for the goal at full speed, ignoring everyone.
+- ``mpc``: the forecast-driven sampling MPC planner of :mod:`agents.planner`, reading the
+  forecast observation of whatever predictor the env is configured with.
 - ``orca``: ORCA (van den Berg et al., "Reciprocal n-body collision avoidance", ISRR 2011)
   through the ``pyrvo`` binding of the RVO2 library. Replayed pedestrians do not react,
   so the robot cannot count on the half of the avoidance ORCA assigns to them; the
@@ -31,6 +35,19 @@ def _goal_velocity(scene: Any, speed: float | None = None) -> np.ndarray:
     v = float(scene.v_max if speed is None else speed)
     v = min(v, dist / float(scene.dt_action))
     return delta / dist * v
+
+
+class Stay:
+    """Never move: the zero action (zero velocity for both action types)."""
+
+    name = "stay"
+
+    def reset(self, env: gym.Env) -> None:
+        """Stateless."""
+
+    def act(self, obs: Any, env: gym.Env) -> np.ndarray:
+        """The zero action."""
+        return np.zeros(2, dtype=np.float32)
 
 
 class StraightToGoal:
@@ -104,10 +121,19 @@ class ORCAPolicy:
         return np.asarray(u.velocity_to_action(self.velocity(u.scene())), dtype=np.float32)
 
 
+def _mpc(**kwargs: Any) -> Any:
+    """The forecast-driven MPC planner (:mod:`agents.planner`), imported on use."""
+    from agents.planner import MPCPlanner
+
+    return MPCPlanner(**kwargs)
+
+
 #: baseline name -> factory (keyword arguments from the benchmark's policy config)
 BASELINES: dict[str, Callable[..., Any]] = {
+    "stay": Stay,
     "straight": StraightToGoal,
     "orca": ORCAPolicy,
+    "mpc": _mpc,
 }
 
 

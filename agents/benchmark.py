@@ -9,9 +9,10 @@ uses the same episode seeds, density and split, hence the same pedestrians, star
 Cell keys::
 
     label        row name, e.g. "PPO + mif-wlstm"
-    policy       "ppo" | a baseline name (agents.baselines.BASELINES)
+    policy       "ppo" | a baseline name (agents.baselines.BASELINES, "mpc" included)
     model        path of the SB3 zip (ppo only)
-    observation  predictor of the observation ("none" for baselines)
+    observation  predictor of the observation ("none" for baselines; the planner's
+                 forecasts for "mpc")
     train_seed   the model's training seed (None for baselines)
     train_density  the density the model was trained at (None for baselines)
     density      crowd density of the evaluation episodes
@@ -52,6 +53,33 @@ def baseline_cell(
         "label": name, "policy": name, "model": None, "observation": "none",
         "train_seed": None, "train_density": None, "density": int(density),
         "env_id": env_id, "env": env_cfg,
+        "episodes": {"start": int(seed_start), "n": int(n_episodes)},
+        "policy_kwargs": dict(policy_kwargs), "record_trajectories": int(record_trajectories),
+    }
+
+
+#: env observation overrides of planner cells: 10 pedestrian slots (the default forecast
+#: spec, 4 s x 8 points x top 3, is kept so the cells share the forecast caches of PPO runs)
+PLANNER_OBSERVATION: dict[str, Any] = {"k_nearest": 10}
+
+
+def planner_cell(
+    predictor: str, density: int, n_episodes: int, env_id: str = "CrowdNavForum-v0",
+    env: Mapping[str, Any] | None = None, seed_start: int = 0, record_trajectories: int = 0,
+    policy: str = "mpc", **policy_kwargs: Any,
+) -> dict[str, Any]:
+    """A cell for a forecast-driven planner (``mpc``) fed by ``predictor``'s forecasts.
+
+    The predictor is the env's ``observation.predictor`` ("none": pedestrians held at their
+    current positions); the planner reads it from the observation.
+    """
+    obs = {**PLANNER_OBSERVATION, "predictor": str(predictor)}
+    env_cfg = deep_update({"split": "test", "observation": obs}, env or {})
+    env_cfg["density"] = int(density)
+    return {
+        "label": f"{policy} + {predictor}", "policy": policy, "model": None,
+        "observation": str(predictor), "train_seed": None, "train_density": None,
+        "density": int(density), "env_id": env_id, "env": env_cfg,
         "episodes": {"start": int(seed_start), "n": int(n_episodes)},
         "policy_kwargs": dict(policy_kwargs), "record_trajectories": int(record_trajectories),
     }
@@ -134,29 +162,64 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
             "trajectories": trajs, "wall_s": time.perf_counter() - t0}
 
 
+def cell_key(cell: Mapping[str, Any]) -> str:
+    """A cell's cache key: the cell itself and the digest of its model file."""
+    from crowdnav_mif.io import file_digest, stable_hash
+
+    digest = file_digest(cell["model"]) if cell.get("model") else None
+    return stable_hash(dict(cell), digest)[:24]
+
+
+def _load_cached(cache: Path | None, cell: Mapping[str, Any]) -> dict[str, Any] | None:
+    if cache is None:
+        return None
+    path = cache / f"{cell_key(cell)}.json"
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+
+
+def _store(cache: Path | None, res: Mapping[str, Any]) -> None:
+    """Write a finished cell atomically (temp file + ``os.replace``)."""
+    if cache is None:
+        return
+    path = cache / f"{cell_key(res['cell'])}.json"
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(res, default=str), encoding="utf-8")
+    os.replace(tmp, path)
+
+
 def run_grid(
     cells: Sequence[Mapping[str, Any]], workers: int | None = None, progress: bool = True,
+    cache: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """Run cells in a process pool (``workers`` processes; 1 runs in this process).
 
+    With ``cache`` (a directory) the grid is resumable: each cell is written there as
+    ``<cell_key>.json`` the moment it finishes, and cells found there are not run again
+    (a cell is a pure function of its dict, so an identical dict means an identical result).
+
     Returns the results in the order of ``cells``.
     """
-    workers = max(1, min(workers or os.cpu_count() or 1, len(cells) or 1))
+    cache_dir = Path(cache) if cache is not None else None
+    if cache_dir is not None:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+    results: list[dict[str, Any] | None] = [_load_cached(cache_dir, c) for c in cells]
+    todo = [i for i, r in enumerate(results) if r is None]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _bar(len(cells), progress)
+    bar.update(len(cells) - len(todo))
     if workers == 1:
-        out = []
-        for c in cells:
-            out.append(run_cell(c))
+        for i in todo:
+            results[i] = run_cell(cells[i])
+            _store(cache_dir, results[i])
             bar.update(1)
-        bar.close()
-        return out
-    results: list[dict[str, Any] | None] = [None] * len(cells)
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                             initializer=own_session) as pool:
-        futs = {pool.submit(run_cell, dict(c)): i for i, c in enumerate(cells)}
-        for fut in as_completed(futs):
-            results[futs[fut]] = fut.result()
-            bar.update(1)
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                 initializer=own_session) as pool:
+            futs = {pool.submit(run_cell, dict(cells[i])): i for i in todo}
+            for fut in as_completed(futs):
+                results[futs[fut]] = res = fut.result()
+                _store(cache_dir, res)
+                bar.update(1)
     bar.close()
     return [r for r in results if r is not None]
 
@@ -205,18 +268,34 @@ def pooled_rows(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         rows.append({"policy": label, "observation": members[0]["cell"]["observation"],
                      "density": density, "train_seeds": seeds, "train_densities": trained,
                      "success_by_seed": per_seed,
-                     **summary_row(summarize(recs))})
+                     **summary_row(summarize(recs)), **reason_counts(recs)})
     return sorted(rows, key=lambda r: (r["density"], _order(r["policy"])))
 
 
+def reason_counts(records: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Collisions by the attribution rule's reason (envs.attribution), ``collisions_<reason>``.
+
+    Records without a verdict (from before attribution existed) count under ``unjudged``.
+    """
+    from envs.attribution import REASONS
+
+    out = {f"collisions_{r}": 0 for r in (*REASONS, "unjudged")}
+    for r in records:
+        if r.get("collision"):
+            reason = r.get("fault_reason") or "unjudged"
+            out[f"collisions_{reason}"] = out.get(f"collisions_{reason}", 0) + 1
+    return out
+
+
 def _order(label: str) -> tuple[int, str]:
-    known = ["straight", "orca", "PPO + none", "PPO + cv", "PPO + mif-ilm", "PPO + mif-wlstm",
-             "PPO + oracle"]
+    preds = ["none", "cv", "lm", "lstm", "mif-ilm", "mif-wlstm", "oracle"]
+    known = ["stay", "straight", "orca", *(f"mpc + {p}" for p in preds),
+             *(f"PPO + {p}" for p in preds)]
     return (known.index(label) if label in known else len(known), label)
 
 
 def _pct(r: Mapping[str, Any], k: str) -> str:
-    if r["episodes"] == 0 or math.isnan(r[k]):
+    if r["episodes"] == 0 or math.isnan(r.get(k, math.nan)):
         return "n/a"
     return f"{100 * r[k]:.1f} [{100 * r[k + '_low']:.1f}, {100 * r[k + '_high']:.1f}]"
 
@@ -227,13 +306,19 @@ def _num(r: Mapping[str, Any], k: str, d: int = 2) -> str:
     return f"{r[k]:.{d}f} ± {(r[k + '_high'] - r[k + '_low']) / 2:.{d}f}"
 
 
+_RATE_NAMES = {"at_fault": "at-fault collision"}
+
+
 def markdown_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
     """The human table: rates in % with 95% Wilson CIs, means ± 95% t half-width."""
     return [{
         "policy": r["policy"], "density": f"x{r['density']}",
         "trained at": ",".join(f"x{d}" for d in r.get("train_densities", [])) or "-",
         "seeds": ",".join(map(str, r["train_seeds"])) or "-", "episodes": str(r["episodes"]),
-        **{f"{k} % [95% CI]": _pct(r, k) for k in RATE_KEYS},
+        **{f"{_RATE_NAMES.get(k, k)} % [95% CI]": _pct(r, k) for k in RATE_KEYS},
+        "collisions appeared/stopped/side-rear/drove-in": "/".join(
+            str(r.get(f"collisions_{k}", 0)) for k in
+            ("appeared", "stopped", "not_approaching", "robot_drove_in")),
         "success by seed %": "/".join(map(str, r.get("success_by_seed", []))) if len(
             r.get("success_by_seed", [])) > 1 else "-",
         "time to goal [s]": _num(r, "time_to_goal"), "path [m]": _num(r, "path_length"),

@@ -24,6 +24,11 @@ END_KEYS: tuple[str, ...] = (
     "success", "collision", "timeout", "time_to_goal", "path_length", "min_distance",
     "intrusion_ratio", "mean_jerk",
 )
+#: attribution inputs at a collision (envs.attribution), copied beside the verdict.
+FAULT_KEYS: tuple[str, ...] = (
+    "contact_robot_speed", "contact_ped_age", "contact_robot_approach",
+    "contact_ped_approach", "contact_closing_speed", "contact_rel_vx", "contact_rel_vy",
+)
 
 
 class Policy(Protocol):
@@ -72,6 +77,9 @@ class EpisodeRecord:
         reward_sum: undiscounted return (the stats module calls it "return").
         start_x, start_y, goal_x, goal_y: [m] robot start and goal (NaN without a scene),
             so a benchmark can check that every cell saw the same episodes.
+        at_fault, fault_reason, contact_*: who caused a collision and the rule's inputs
+            (envs.attribution; False, "" and NaN without a collision or when the env
+            does not report them).
         trajectory: robot positions (steps + 1, 2) [m] when recorded, else None.
         pedestrians: pedestrian positions per step, a list of (n_t, 2) arrays [m], when
             recorded, else None.
@@ -92,6 +100,15 @@ class EpisodeRecord:
     start_y: float = math.nan
     goal_x: float = math.nan
     goal_y: float = math.nan
+    at_fault: bool = False
+    fault_reason: str = ""
+    contact_robot_speed: float = math.nan
+    contact_ped_age: float = math.nan
+    contact_robot_approach: float = math.nan
+    contact_ped_approach: float = math.nan
+    contact_closing_speed: float = math.nan
+    contact_rel_vx: float = math.nan
+    contact_rel_vy: float = math.nan
     trajectory: np.ndarray | None = field(default=None, repr=False)
     pedestrians: list[np.ndarray] | None = field(default=None, repr=False)
 
@@ -147,10 +164,19 @@ def run_episode(
         timeout=bool(vals["timeout"] is True or vals["timeout"] == 1),
         **{k: float(vals[k]) for k in END_KEYS[3:]},
         steps=steps, reward_sum=total, start_x=float(start[0]), start_y=float(start[1]),
-        goal_x=float(goal[0]), goal_y=float(goal[1]),
+        goal_x=float(goal[0]), goal_y=float(goal[1]), **_fault_fields(info),
         trajectory=np.stack([r for r, _ in snaps]) if have else None,
         pedestrians=[p for _, p in snaps] if have else None,
     )
+
+
+def _fault_fields(info: Mapping[str, Any]) -> dict[str, Any]:
+    """The attribution entries of the episode-end info (defaults where absent)."""
+    out: dict[str, Any] = {"at_fault": bool(info.get("at_fault", False)),
+                           "fault_reason": str(info.get("fault_reason", ""))}
+    for k in FAULT_KEYS:
+        out[k] = float(info.get(k, math.nan))
+    return out
 
 
 def run_episodes(

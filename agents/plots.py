@@ -19,7 +19,7 @@ def _pyplot() -> Any:
 
 
 def plot_rates(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """Grouped bars of success / collision / timeout per policy, one panel per density.
+    """Grouped bars of success / collision / at-fault / timeout per policy, one panel per density.
 
     Args:
         rows: pooled rows (:func:`agents.benchmark.pooled_rows`).
@@ -28,16 +28,21 @@ def plot_rates(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     plt = _pyplot()
     densities = sorted({int(r["density"]) for r in rows}) or [1]
     fig, axes = plt.subplots(1, len(densities), figsize=(5.5 * len(densities), 4), squeeze=False)
-    colours = {"success": "tab:green", "collision": "tab:red", "timeout": "tab:grey"}
+    colours = {"success": "tab:green", "collision": "tab:red", "at_fault": "tab:purple",
+               "timeout": "tab:grey"}
+    width = 0.8 / len(colours)
     for ax, d in zip(axes[0], densities, strict=True):
         sub = [r for r in rows if int(r["density"]) == d]
         x = np.arange(len(sub))
         for j, key in enumerate(colours):
-            val = np.array([100 * r[key] for r in sub])
-            err = np.array([[100 * (r[key] - r[f"{key}_low"]) for r in sub],
-                            [100 * (r[f"{key}_high"] - r[key]) for r in sub]]).clip(min=0)
-            ax.bar(x + (j - 1) * 0.27, val, 0.27, yerr=err, capsize=3, label=key,
-                   color=colours[key])
+            val = np.array([100 * r.get(key, np.nan) for r in sub])
+            err = np.array([[100 * (r.get(key, np.nan) - r.get(f"{key}_low", np.nan))
+                             for r in sub],
+                            [100 * (r.get(f"{key}_high", np.nan) - r.get(key, np.nan))
+                             for r in sub]])
+            err = np.nan_to_num(err).clip(min=0)
+            ax.bar(x + (j - 1.5) * width, np.nan_to_num(val), width, yerr=err, capsize=2,
+                   label=key.replace("_", "-"), color=colours[key])
         ax.set_xticks(x, [r["policy"] for r in sub], rotation=30, ha="right", fontsize=8)
         ax.set_ylim(0, 100)
         ax.set_ylabel("% of episodes (95% Wilson CI)")

@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
-#: Episode-end outcomes counted as rates.
-RATE_KEYS: tuple[str, ...] = ("success", "collision", "timeout")
+#: Episode-end outcomes counted as rates (``at_fault``: collisions the robot caused, see
+#: envs.attribution; records without the key, e.g. from before it existed, are left out).
+RATE_KEYS: tuple[str, ...] = ("success", "collision", "at_fault", "timeout")
 #: Episode-end quantities averaged (NaN values, e.g. time to goal of a failure, are skipped).
 MEAN_KEYS: tuple[str, ...] = (
     "time_to_goal",
@@ -126,11 +127,10 @@ def summarize(
     rate_fn = {"wilson": wilson_interval, "clopper-pearson": clopper_pearson_interval}.get(method)
     if rate_fn is None:
         raise ValueError(f"unknown interval method '{method}' (known: wilson, clopper-pearson)")
-    n = len(records)
     out: dict[str, Estimate] = {}
     for key in RATE_KEYS:
-        k = sum(bool(r.get(key, False)) for r in records)
-        out[key] = rate_fn(k, n, confidence)
+        have = [r for r in records if key in r]
+        out[key] = rate_fn(sum(bool(r[key]) for r in have), len(have), confidence)
     for key in MEAN_KEYS:
         out[key] = mean_interval((float(r.get(key, math.nan)) for r in records), confidence)
     return out
@@ -144,7 +144,7 @@ def summary_row(summary: Mapping[str, Estimate]) -> dict[str, Any]:
         row[key] = d["value"]
         row[f"{key}_low"] = d["low"]
         row[f"{key}_high"] = d["high"]
-        if key in RATE_KEYS:
+        if key == RATE_KEYS[0]:
             row["episodes"] = d["n"]
     return row
 

@@ -15,6 +15,7 @@ from crowdnav_mif.config import ConfigError, merge_config
 from crowdnav_mif.data.splits import BLOCK_S, TEST_EVERY
 from crowdnav_mif.data.types import DT
 
+from .attribution import NO_CONTACT, collision_info
 from .crowd import EpisodeCrowd, ReplayCrowd
 from .episode import EpisodeStats, make_crowd, make_forecast_source, validate_config
 from .forecast_cache import ForecastFrame, ForecastSpec
@@ -105,8 +106,10 @@ class CrowdNavForumEnv(gym.Env):
     At the end ``info`` holds ``success``, ``collision``, ``timeout`` (bool),
     ``time_to_goal`` [s] (nan unless success), ``path_length`` [m], ``min_distance`` [m]
     (smallest surface gap to any pedestrian; nan if none was ever present),
-    ``intrusion_ratio`` (share of action steps with a gap under 0.25 m) and ``mean_jerk``
-    [m/s^3].
+    ``intrusion_ratio`` (share of action steps with a gap under 0.25 m), ``mean_jerk``
+    [m/s^3], and who caused a collision: ``at_fault`` (bool), ``fault_reason`` and the
+    rule's inputs ``contact_*`` (robot speed, pedestrian age, approach and closing speeds,
+    relative velocity; NaN without a collision), see :mod:`envs.attribution`.
 
     ## Arguments
     ``gym.make("CrowdNavForum-v0", config={...}, render_mode=None)``; keys in
@@ -247,6 +250,7 @@ class CrowdNavForumEnv(gym.Env):
             self._done = True
             info.update(self.stats.summary(outcome.success, outcome.collision, truncated,
                                            self.t * self.dt))
+            info.update(self._fault_info() if outcome.collision else NO_CONTACT)
         if self.render_mode == "human":
             self.render()
         return obs, float(sum(rewards.values())), terminated, truncated, info
@@ -367,6 +371,7 @@ class CrowdNavForumEnv(gym.Env):
                 self.forecaster.observe(self.t)
             wall |= contacts.wall
             collision |= bool(contacts.peds)
+            self._touched = sorted(contacts.peds)
             success = math.hypot(gx - x, gy - y) < tol
             if collision or success:
                 break
@@ -374,6 +379,11 @@ class CrowdNavForumEnv(gym.Env):
         self.stats.add_gap(step_gap, action_step=True, discomfort_distance=d_c)
         self.stats.add_velocity(self.robot_vel, self.dt_action)
         return StepOutcome(success, collision, wall, discomfort, 0.0, 0.0)
+
+    def _fault_info(self) -> dict[str, Any]:
+        """Who caused the collision of this step (:mod:`envs.attribution`)."""
+        assert self._episode is not None
+        return collision_info(self.scene(), self._touched, self._episode.start_rel, self.dt)
 
     def _nearest_gap(self, t: int, p: np.ndarray | tuple[float, float]) -> float:
         d = self._pos_far[t] - p

@@ -41,7 +41,6 @@ from agents.config import load_agent_config, run_name
 from agents.plots import plot_curves
 from agents.train import judge_convergence, read_curve, train
 from crowdnav_mif.cli.common import markdown_table
-from crowdnav_mif.io import file_digest, stable_hash
 
 SETUP_CONFIG = {"none": "ppo_none", "cv": "ppo_cv", "mif-ilm": "ppo_mif_ilm",
                 "mif-wlstm": "ppo_mif_wlstm", "oracle": "ppo_oracle"}
@@ -61,7 +60,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
                    help="extra config override for every run")
     p.add_argument("--episodes", type=int, default=500, help="benchmark episodes per cell")
-    p.add_argument("--baselines", nargs="*", default=["straight", "orca"])
+    p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"])
     p.add_argument("--env-id", default="CrowdNavForum-v0")
     p.add_argument("--parallel", type=int, default=2, help="processes for train and eval")
     p.add_argument("--runs", default="runs/benchmark", help="training run directories")
@@ -159,21 +158,9 @@ def ship(cfgs: list[dict[str, Any]], args: argparse.Namespace) -> list[str]:
     return shipped
 
 
-def cell_key(cell: dict[str, Any]) -> str:
-    """A cell's cache key: the cell itself and the digest of its model file."""
-    digest = file_digest(cell["model"]) if cell.get("model") else None
-    return stable_hash(cell, digest)[:24]
-
-
 def run_cached(cells: list[dict[str, Any]], workers: int, cache: Path) -> list[dict[str, Any]]:
     """run_grid, reusing results of identical cells from earlier runs (cells are pure)."""
-    cache.mkdir(parents=True, exist_ok=True)
-    keys = [cell_key(c) for c in cells]
-    todo = [c for c, k in zip(cells, keys, strict=True) if not (cache / f"{k}.json").is_file()]
-    print(f"{len(cells) - len(todo)} cells cached, {len(todo)} to run", flush=True)
-    for res in run_grid(todo, workers):
-        (cache / f"{cell_key(res['cell'])}.json").write_text(json.dumps(res, default=str))
-    return [json.loads((cache / f"{k}.json").read_text()) for k in keys]
+    return run_grid(cells, workers, cache=cache)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -42,11 +42,14 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
 
 def _register_evaluate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "evaluate", help="evaluate a saved PPO model on held-out episodes",
+        "evaluate", help="evaluate a saved PPO model or a baseline on held-out episodes",
         description="Evaluate MODEL.zip on fixed episode seeds with the env config it carries "
-        "(split 'test': held-out pedestrians), printing rates with 95%% Wilson CIs.",
+        "(split 'test': held-out pedestrians), or a baseline by name (stay, straight, orca, "
+        "mpc; mpc reads the forecasts of --predictor), printing rates with 95%% Wilson CIs.",
     )
-    p.add_argument("model", metavar="MODEL")
+    p.add_argument("model", metavar="MODEL", help="MODEL.zip or a baseline name")
+    p.add_argument("--predictor", default="none",
+                   help="forecasts the mpc planner reads (none, cv, oracle, mif-wlstm, ...)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed-start", type=int, default=0, help="first episode seed")
     p.add_argument("--density", type=int, default=None, help="override the density")
@@ -63,7 +66,10 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--models", nargs="*", default=None, metavar="PATH",
                    help="model zips or folders searched for *.zip (default: shipped policies)")
-    p.add_argument("--baselines", nargs="*", default=["straight", "orca"])
+    p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"])
+    p.add_argument("--planners", nargs="*", default=[], metavar="PREDICTOR",
+                   help="one mpc row per predictor whose forecasts it reads (none, cv, oracle, "
+                   "lstm, mif-ilm, mif-wlstm, ...)")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -73,6 +79,8 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--all-densities", action="store_true",
                    help="evaluate each model at every density, not only its training one")
     p.add_argument("--out", default="benchmark_out", help="output folder")
+    p.add_argument("--cache", default=None, metavar="DIR",
+                   help="finished cells are written here and reused (default: OUT/cells)")
     add_json_flag(p)
     p.set_defaults(func=_benchmark)
 
@@ -106,14 +114,15 @@ def _train(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import evaluate_model
-    from agents.stats import summarize, summary_row
+    from agents.stats import RATE_KEYS, summarize, summary_row
 
     if not Path(args.model).is_file():
-        raise CLIError(f"no model file at {args.model}")
-    over = {"density": args.density} if args.density is not None else None
-    recs, meta = evaluate_model(args.model, args.episodes, args.seed_start, over,
-                                progress=not args.json)
-    rows = [r.as_row() for r in recs]
+        rows, meta = _evaluate_baseline(args)
+    else:
+        over = {"density": args.density} if args.density is not None else None
+        recs, meta = evaluate_model(args.model, args.episodes, args.seed_start, over,
+                                    progress=not args.json)
+        rows = [r.as_row() for r in recs]
     summary = summarize(rows)
     if args.csv:
         from agents.benchmark import _write_csv
@@ -123,13 +132,31 @@ def _evaluate(args: argparse.Namespace) -> int:
         emit_json({"model": args.model, "git_revision": meta.get("git_revision"),
                    "seed": meta.get("seed"), "summary": summary_row(summary)})
         return 0
-    table = [{"metric": k, "value [95% CI]": e.fmt(percent=k in ("success", "collision",
-                                                                  "timeout")), "n": e.n}
+    table = [{"metric": k, "value [95% CI]": e.fmt(percent=k in RATE_KEYS), "n": e.n}
              for k, e in summary.items()]
     print(f"{args.model}: {len(rows)} episodes (seeds {args.seed_start}.."
-          f"{args.seed_start + len(rows) - 1}), trained at git {meta.get('git_revision')}")
+          f"{args.seed_start + len(rows) - 1}), git {meta.get('git_revision')}")
     print(markdown_table(table))
     return 0
+
+
+def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict]:
+    from agents.baselines import BASELINES
+    from agents.benchmark import baseline_cell, planner_cell, run_cell
+
+    if args.model.endswith(".zip"):
+        raise CLIError(f"no model file at {args.model}")
+    if args.model not in BASELINES:
+        raise CLIError(f"no model file at {args.model} and no baseline of that name "
+                       f"(known: {', '.join(BASELINES)})")
+    density = args.density or 1
+    if args.model == "mpc":
+        cell = planner_cell(args.predictor, density, args.episodes, seed_start=args.seed_start)
+    else:
+        cell = baseline_cell(args.model, density, args.episodes, seed_start=args.seed_start)
+    from crowdnav_mif.io import git_revision
+
+    return run_cell(cell)["records"], {"git_revision": git_revision(), "seed": None}
 
 
 def _find_models(paths: list[str] | None) -> list[Path]:
@@ -156,6 +183,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         baseline_cell,
         markdown_rows,
         model_cell,
+        planner_cell,
         pooled_rows,
         run_grid,
         write_outputs,
@@ -165,6 +193,8 @@ def _benchmark(args: argparse.Namespace) -> int:
     for d in args.densities:
         cells += [baseline_cell(b, d, args.episodes, args.env_id, seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
+        cells += [planner_cell(p, d, args.episodes, args.env_id, seed_start=args.seed_start,
+                               record_trajectories=args.trajectories) for p in args.planners]
     for m in _find_models(args.models):
         for d in args.densities:
             c = model_cell(m, args.episodes, d if args.all_densities else None,
@@ -173,7 +203,8 @@ def _benchmark(args: argparse.Namespace) -> int:
                 cells.append(c)
     if not cells:
         raise CLIError("nothing to benchmark: no models found and no baselines given")
-    results = run_grid(cells, args.workers, progress=not args.json)
+    results = run_grid(cells, args.workers, progress=not args.json,
+                       cache=args.cache or Path(args.out) / "cells")
     paths = write_outputs(results, args.out)
     pooled = pooled_rows(results)
     if args.json:

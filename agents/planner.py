@@ -1,0 +1,201 @@
+"""A forecast-driven sampling MPC planner: the navigator that uses predictions directly.
+
+Each action step the planner scores a fixed set of candidate robot velocities, each held
+for the look-ahead ``horizon_s``, against the pedestrians' forecast trajectories and takes
+the cheapest (receding horizon: re-planned every action step). The forecasts are the env's
+own *forecast observation* of whatever predictor the env is configured with
+(``observation.predictor``), so the planner's view of the crowd is exactly what a learned
+policy would see:
+
+- ``none``: no forecast in the observation; the ``pedestrians`` entries are held at their
+  current positions over the look-ahead.
+- any predictor (``cv``, ``lm``, ``lstm``, ``mif-ilm``, ``mif-wlstm``, ``oracle``):
+  ``forecast`` (K, N, H, 2) relative positions at the H horizon points, with
+  ``forecast_prob`` (K, N); linearly interpolated in time from the current position
+  (``pedestrians``) through the H points onto the plan grid.
+
+Cost of candidate velocity v (all terms dimensionless, lower is better)::
+
+    J(v) = w_collision * sum_{k,n} p_kn * hit_kn(v) * exp(-t_kn(v) / tau)
+         + w_proximity * sum_{k,n} p_kn * mean_t max(0, 1 - gap_kn(v, t) / comfort)
+         - w_progress * (|g| - min_t |g - x_v(t)|) / (v_max * horizon_s)
+         + w_smooth * |v - v_prev|^2 / v_max^2
+
+where hit_kn says trajectory n of pedestrian k comes within ``margin`` of the robot's
+surface (centre distance < r_robot + r_ped + margin) at some plan time before the robot
+reaches the goal, t_kn is the first such time, p_kn the trajectory's probability (the
+probabilities of one pedestrian renormalised to sum to 1), x_v(t) the robot's position
+(clipped onto the floor, as the env does) and g the goal. The first term is the expected
+number of pedestrians hit, discounted by how soon; the second keeps a ``comfort`` distance
+where no contact is predicted (and tells directions apart when one already is); the third
+is the progress to the goal over the look-ahead; the last one penalises changes of velocity.
+
+Candidates: stop, and ``n_headings`` headings (the first toward the goal) x ``speeds``
+(fractions of v_max), plus the previous velocity. Everything is one vectorised numpy
+evaluation of (candidates x trajectories x plan times) distances: at 10 pedestrians x 3
+trajectories x 30 plan times x 98 candidates that is about 90k distances, well under the
+2 ms budget per decision (``scripts/bench_planner.py``). A torch sampler such as
+``pytorch-mppi`` would buy nothing here: its iterative importance sampling over action
+sequences needs tens of samples x iterations per decision plus torch's per-call overhead
+(tens of microseconds per op on CPU), and the forecast is a fixed set of trajectories, not a
+differentiable dynamics model that MPPI's rollouts would need.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+
+
+class MPCPlanner:
+    """Sampling MPC over constant-velocity candidates against forecast trajectories.
+
+    Args:
+        horizon_s: look-ahead [s] (capped at the env's forecast horizon).
+        plan_dt: spacing of the plan times [s].
+        n_headings: candidate headings, evenly spaced, the first toward the goal.
+        speeds: candidate speeds as fractions of v_max (besides stopping).
+        margin: [m] surface gap counted as a (predicted) contact.
+        tau: [s] discount time of predicted contacts (later ones are less certain).
+        comfort: [m] surface gap below which the proximity cost grows (linearly to 1 at 0).
+        w_collision, w_proximity, w_progress, w_smooth: cost weights (see module docstring).
+    """
+
+    name = "mpc"
+
+    def __init__(
+        self, horizon_s: float = 3.0, plan_dt: float = 0.1, n_headings: int = 24,
+        speeds: Sequence[float] = (0.25, 0.5, 0.75, 1.0), margin: float = 0.1,
+        tau: float = 1.5, comfort: float = 0.4, w_collision: float = 10.0, w_proximity: float = 0.5,
+        w_progress: float = 1.0, w_smooth: float = 0.05,
+    ) -> None:
+        if horizon_s <= 0 or plan_dt <= 0 or n_headings < 1 or len(speeds) == 0 or comfort <= 0:
+            raise ValueError("mpc needs horizon_s > 0, plan_dt > 0, n_headings >= 1, speeds "
+                             "and comfort > 0")
+        self.horizon_s, self.plan_dt = float(horizon_s), float(plan_dt)
+        self.n_headings, self.speeds = int(n_headings), np.asarray(speeds, float)
+        self.margin, self.tau, self.comfort = float(margin), float(tau), float(comfort)
+        self.w = (float(w_collision), float(w_proximity), float(w_progress), float(w_smooth))
+        self.prev = np.zeros(2)
+
+    # --- policy protocol ----------------------------------------------------------------
+
+    def reset(self, env: gym.Env) -> None:
+        """Read the env's forecast layout and constants; forget the previous velocity."""
+        u = env.unwrapped
+        obs_cfg = u.config["observation"]
+        shapes = u.builder.shapes
+        if "pedestrians" not in shapes:
+            raise ValueError("mpc needs the 'pedestrians' observation module")
+        self.predictor = str(obs_cfg["predictor"])
+        self.k = int(shapes["pedestrians"][0])
+        self.uses_forecast = "forecast" in shapes
+        knots = np.zeros(1)
+        if self.uses_forecast:
+            self.f_shape = shapes["forecast"]
+            knots = np.concatenate([[0.0], (u.spec_f.sub + 1) * u.dt])
+        horizon = min(self.horizon_s, float(knots[-1])) if self.uses_forecast else self.horizon_s
+        self.times = np.arange(1, int(round(horizon / self.plan_dt)) + 1) * self.plan_dt
+        # linear interpolation weights from the knots (now + H forecast points), (J, H + 1)
+        eye = np.eye(len(knots))
+        self.interp = np.stack([np.interp(self.times, knots, eye[i]) for i in
+                                range(len(knots))], axis=1) if self.uses_forecast else None
+        self.v_max, self.tol = float(u.v_max), float(u.config["goal_tolerance"])
+        self.contact = float(u.r_robot + u.r_ped)
+        x0, y0, x1, y1 = u.scene().bounds
+        self.lo = np.array([x0, y0]) + u.r_robot
+        self.hi = np.array([x1, y1]) - u.r_robot
+        self.prev = np.zeros(2)
+
+    def act(self, obs: dict[str, np.ndarray], env: gym.Env) -> np.ndarray:
+        """Plan a world velocity and turn it into an action."""
+        u = env.unwrapped
+        v = self.plan(obs, np.asarray(u.scene().robot_pos, float))
+        return np.asarray(u.velocity_to_action(v), dtype=np.float32)
+
+    # --- planning -----------------------------------------------------------------------
+
+    def futures(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Pedestrian trajectories on the plan grid relative to the robot and their weights.
+
+        Returns:
+            positions (M, J, 2) [m] at :attr:`times`, weights (M,) (one pedestrian's
+            trajectories sum to 1).
+        """
+        peds = obs["pedestrians"].reshape(self.k, 4)
+        present = obs["pedestrians_mask"] > 0.5
+        now = peds[present, :2].astype(float)
+        if not self.uses_forecast:
+            return np.repeat(now[:, None], len(self.times), axis=1), np.ones(len(now))
+        k, n, h, _ = self.f_shape
+        traj = obs["forecast"].reshape(k, n, h, 2)[present].astype(float)  # (m, N, H, 2)
+        prob = obs["forecast_prob"].reshape(k, n)[present].astype(float)
+        total = prob.sum(1, keepdims=True)
+        lone = total[:, 0] <= 0  # no forecast for a present pedestrian: hold it in place
+        prob[lone, 0], total[lone] = 1.0, 1.0
+        traj[lone, 0] = now[lone, None]
+        knots = np.concatenate([np.broadcast_to(now[:, None, None], traj[:, :, :1].shape),
+                                traj], axis=2)  # (m, N, H + 1, 2)
+        keep = prob > 0
+        pos = np.einsum("jh,mhd->mjd", self.interp, knots[keep])
+        return pos, (prob / total)[keep]
+
+    def candidates(self, goal: np.ndarray) -> np.ndarray:
+        """Candidate velocities [m/s], (C, 2): stop, headings x speeds, previous."""
+        base = math.atan2(goal[1], goal[0])
+        ang = base + 2 * math.pi * np.arange(self.n_headings) / self.n_headings
+        dirs = np.stack([np.cos(ang), np.sin(ang)], 1)
+        v = (self.speeds[:, None, None] * self.v_max * dirs[None]).reshape(-1, 2)
+        return np.concatenate([np.zeros((1, 2)), v, self.prev[None]])
+
+    def plan(self, obs: dict[str, np.ndarray], robot_pos: np.ndarray) -> np.ndarray:
+        """The velocity [m/s], (2,), of least expected cost."""
+        goal = obs["robot"][:2].astype(float)
+        cands = self.candidates(goal)
+        cost = self.costs(cands, goal, robot_pos, *self.futures(obs))
+        best = cands[int(np.argmin(cost))]
+        dist = float(np.hypot(*goal))
+        speed = float(np.hypot(*best))
+        if speed > 1e-9 and dist < speed * self.plan_dt * 2:  # do not overshoot the goal
+            best = best / speed * min(speed, dist / (self.plan_dt * 2))
+        self.prev = best.copy()
+        return best
+
+    def costs(
+        self, cands: np.ndarray, goal: np.ndarray, robot_pos: np.ndarray, peds: np.ndarray,
+        weights: np.ndarray,
+    ) -> np.ndarray:
+        """Expected cost of each candidate (module docstring), (C,).
+
+        Args:
+            cands: velocities (C, 2) [m/s].
+            goal: goal relative to the robot (2,) [m].
+            robot_pos: absolute robot position (2,) [m] (for the floor bounds).
+            peds: pedestrian trajectories (M, J, 2) relative to the robot [m].
+            weights: their probabilities (M,).
+        """
+        w_col, w_prox, w_prog, w_smooth = self.w
+        t = self.times
+        path = robot_pos + cands[:, None] * t[None, :, None]  # (C, J, 2)
+        path = np.clip(path, self.lo, self.hi) - robot_pos
+        to_goal = np.hypot(*(goal - path).transpose(2, 0, 1))  # (C, J)
+        progress = (np.hypot(*goal) - to_goal.min(1)) / (self.v_max * t[-1])
+        cost = -w_prog * progress + w_smooth * ((cands - self.prev) ** 2).sum(1) / self.v_max**2
+        if len(peds) == 0:
+            return cost
+        reach = self.contact + self.margin + self.v_max * t[-1]
+        near = np.hypot(*peds.transpose(2, 0, 1)).min(1) < reach  # others cannot be reached
+        if not near.any():
+            return cost
+        peds, weights = peds[near], weights[near]
+        d = path[:, None] - peds[None]  # (C, M, J, 2)
+        gap = np.sqrt((d * d).sum(-1)) - self.contact  # (C, M, J) surface gap
+        arrived = np.maximum.accumulate(to_goal < self.tol, axis=1)  # episode over
+        hit = (gap < self.margin) & ~arrived[:, None]
+        first = np.where(hit.any(-1), t[np.argmax(hit, -1)], np.inf)  # (C, M)
+        risk = np.exp(-first / self.tau) @ weights
+        prox = np.clip(1.0 - gap / self.comfort, 0.0, None).mean(-1) @ weights
+        return cost + w_col * risk + w_prox * prox

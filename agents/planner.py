@@ -86,28 +86,46 @@ class MPCPlanner:
     def reset(self, env: gym.Env) -> None:
         """Read the env's forecast layout and constants; forget the previous velocity."""
         u = env.unwrapped
-        obs_cfg = u.config["observation"]
         shapes = u.builder.shapes
         if "pedestrians" not in shapes:
             raise ValueError("mpc needs the 'pedestrians' observation module")
-        self.predictor = str(obs_cfg["predictor"])
-        self.k = int(shapes["pedestrians"][0])
-        self.uses_forecast = "forecast" in shapes
-        knots = np.zeros(1)
+        self.predictor = str(u.config["observation"]["predictor"])
+        knots = (u.spec_f.sub + 1) * u.dt if "forecast" in shapes else None
+        self.setup(int(shapes["pedestrians"][0]), shapes.get("forecast"), knots,
+                   float(u.v_max), float(u.config["goal_tolerance"]),
+                   float(u.r_robot + u.r_ped), u.scene().bounds, float(u.r_robot))
+
+    def setup(
+        self, k: int, forecast_shape: tuple[int, ...] | None, knot_times: np.ndarray | None,
+        v_max: float, goal_tolerance: float, contact: float,
+        bounds: tuple[float, float, float, float], robot_radius: float,
+    ) -> None:
+        """Configure the planner without an env (what :meth:`reset` reads from it).
+
+        Args:
+            k: pedestrian slots K of the observation.
+            forecast_shape: (K, N, H, 2) of the ``forecast`` entry, None without forecasts.
+            knot_times: times of the H forecast points after now [s], (H,).
+            v_max: robot speed limit [m/s].
+            goal_tolerance: success radius [m].
+            contact: robot + pedestrian radius [m].
+            bounds: floor (x_min, y_min, x_max, y_max) [m].
+            robot_radius: [m] (the robot's centre stays this far inside the floor).
+        """
+        self.k, self.f_shape = int(k), forecast_shape
+        self.uses_forecast = forecast_shape is not None
+        horizon = self.horizon_s
         if self.uses_forecast:
-            self.f_shape = shapes["forecast"]
-            knots = np.concatenate([[0.0], (u.spec_f.sub + 1) * u.dt])
-        horizon = min(self.horizon_s, float(knots[-1])) if self.uses_forecast else self.horizon_s
+            knots = np.concatenate([[0.0], np.asarray(knot_times, float)])
+            horizon = min(horizon, float(knots[-1]))
+            eye = np.eye(len(knots))  # linear interpolation weights from now + H points
         self.times = np.arange(1, int(round(horizon / self.plan_dt)) + 1) * self.plan_dt
-        # linear interpolation weights from the knots (now + H forecast points), (J, H + 1)
-        eye = np.eye(len(knots))
-        self.interp = np.stack([np.interp(self.times, knots, eye[i]) for i in
-                                range(len(knots))], axis=1) if self.uses_forecast else None
-        self.v_max, self.tol = float(u.v_max), float(u.config["goal_tolerance"])
-        self.contact = float(u.r_robot + u.r_ped)
-        x0, y0, x1, y1 = u.scene().bounds
-        self.lo = np.array([x0, y0]) + u.r_robot
-        self.hi = np.array([x1, y1]) - u.r_robot
+        if self.uses_forecast:
+            self.interp = np.stack([np.interp(self.times, knots, eye[i])
+                                    for i in range(len(knots))], axis=1)  # (J, H + 1)
+        self.v_max, self.tol, self.contact = float(v_max), float(goal_tolerance), float(contact)
+        self.lo = np.asarray(bounds[:2], float) + robot_radius
+        self.hi = np.asarray(bounds[2:], float) - robot_radius
         self.prev = np.zeros(2)
 
     def act(self, obs: dict[str, np.ndarray], env: gym.Env) -> np.ndarray:
@@ -190,12 +208,25 @@ class MPCPlanner:
         near = np.hypot(*peds.transpose(2, 0, 1)).min(1) < reach  # others cannot be reached
         if not near.any():
             return cost
-        peds, weights = peds[near], weights[near]
-        d = path[:, None] - peds[None]  # (C, M, J, 2)
-        gap = np.sqrt((d * d).sum(-1)) - self.contact  # (C, M, J) surface gap
-        arrived = np.maximum.accumulate(to_goal < self.tol, axis=1)  # episode over
-        hit = (gap < self.margin) & ~arrived[:, None]
-        first = np.where(hit.any(-1), t[np.argmax(hit, -1)], np.inf)  # (C, M)
+        peds, weights = peds[near].astype(np.float32), weights[near]
+        # x and y apart and in place: numpy reduces a trailing axis of 2 slowly, and float32
+        # halves the memory traffic of the (C, M, J) arrays
+        px, py = (np.ascontiguousarray(path[..., i], np.float32)[:, None] for i in (0, 1))
+        gap = px - np.ascontiguousarray(peds[..., 0])[None]  # (C, M, J)
+        dy = py - np.ascontiguousarray(peds[..., 1])[None]
+        np.multiply(gap, gap, out=gap)
+        np.multiply(dy, dy, out=dy)
+        gap += dy
+        np.sqrt(gap, out=gap)
+        gap -= np.float32(self.contact)  # surface gap [m]
+        arrived = np.maximum.accumulate(to_goal < self.tol, axis=1)  # the episode is over
+        hit = gap < self.margin
+        hit &= ~arrived[:, None]
+        idx = np.argmax(hit, -1)  # first predicted contact, (C, M)
+        first = np.where(np.take_along_axis(hit, idx[..., None], -1)[..., 0], t[idx], np.inf)
         risk = np.exp(-first / self.tau) @ weights
-        prox = np.clip(1.0 - gap / self.comfort, 0.0, None).mean(-1) @ weights
+        np.multiply(gap, np.float32(-1.0 / self.comfort), out=dy)
+        dy += np.float32(1.0)
+        np.maximum(dy, np.float32(0.0), out=dy)
+        prox = dy.sum(-1) @ weights / len(t)
         return cost + w_col * risk + w_prox * prox

@@ -1,4 +1,4 @@
-"""The no-training demo: shipped PPO policies vs the baselines, and a GIF of PPO + MIF-WLSTM.
+"""The no-training demo: shipped PPO policies vs the baselines and mpc; a GIF of PPO + MIF-WLSTM.
 
 ``run_demo(out_dir)`` loads the policies shipped in ``agents/policies/`` (SB3 zips that carry
 their configs), evaluates each with the baselines on the same few held-out episodes, writes
@@ -15,6 +15,7 @@ from agents.benchmark import (
     baseline_cell,
     markdown_rows,
     model_cell,
+    planner_cell,
     pooled_rows,
     run_grid,
 )
@@ -81,8 +82,8 @@ def record_gif(model_path: str | Path, path: str | Path, seed: int = 0,
 
 def run_demo(
     out_dir: str | Path = "demo_out", episodes: int = 20, density: int = 3,
-    baselines: Sequence[str] = ("straight", "orca"), workers: int = 2, gif: bool = True,
-    policy_dir: str | Path = POLICY_DIR,
+    baselines: Sequence[str] = ("stay", "straight", "orca"), workers: int = 2, gif: bool = True,
+    policy_dir: str | Path = POLICY_DIR, planners: Sequence[str] = ("cv",),
 ) -> dict[str, Any]:
     """Compare the shipped policies and the baselines on the same held-out episodes.
 
@@ -95,6 +96,8 @@ def run_demo(
         workers: processes for the evaluation.
         gif: also record the GIF (episode seed 0).
         policy_dir: folder of shipped policies.
+        planners: predictors whose forecasts the ``mpc`` planner reads, one row each (online
+            forecasts: no cache build).
 
     Returns:
         ``{"rows": pooled rows, "table": markdown, "gif": path or None, "policies": [...]}``.
@@ -106,6 +109,8 @@ def run_demo(
     models = [m for m in shipped_policies(policy_dir)
               if model_cell(m, 1)["density"] == int(density)]
     cells = [baseline_cell(b, density, episodes) for b in baselines]
+    online = {"observation": {"forecast_mode": "online"}}
+    cells += [planner_cell(p, density, episodes, env=online) for p in planners]
     cells += [model_cell(m, episodes) for m in models]
     rows = pooled_rows(run_grid(cells, workers, progress=False))
     table = markdown_table(markdown_rows(rows))

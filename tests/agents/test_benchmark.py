@@ -100,7 +100,7 @@ def test_demo_compares_shipped_policies_and_records_a_gif(tiny_models, standin_p
         shutil.copy(m, ship / f"{name}.zip")
     assert len(shipped_policies(ship)) == 2
     doc = run_demo(tmp_path / "demo", episodes=2, density=2, baselines=("straight",),
-                   workers=1, policy_dir=ship)
+                   workers=1, policy_dir=ship, planners=())
     assert [r["policy"] for r in doc["rows"]] == ["straight", "PPO + none", "PPO + mif-wlstm"]
     assert (tmp_path / "demo" / "demo_comparison.md").is_file()
     assert doc["gif"]["frames"] >= 2

@@ -73,6 +73,10 @@ def planner_cell(
     The predictor is the env's ``observation.predictor`` ("none": pedestrians held at their
     current positions); the planner reads it from the observation.
     """
+    if policy == "mpc":  # resolved parameters: part of the cell's key
+        from agents.planner import MPCPlanner
+
+        policy_kwargs = {**MPCPlanner.default_config(), **policy_kwargs}
     obs = {**PLANNER_OBSERVATION, "predictor": str(predictor)}
     env_cfg = deep_update({"split": "test", "observation": obs}, env or {})
     env_cfg["density"] = int(density)

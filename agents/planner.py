@@ -43,8 +43,10 @@ differentiable dynamics model that MPPI's rollouts would need.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -52,6 +54,9 @@ import numpy as np
 
 class MPCPlanner:
     """Sampling MPC over constant-velocity candidates against forecast trajectories.
+
+    The defaults were chosen on train-split episodes (docs/agents.md, "Tuning"), never on the
+    benchmark's test episodes.
 
     Args:
         horizon_s: look-ahead [s] (capped at the env's forecast horizon).
@@ -67,10 +72,10 @@ class MPCPlanner:
     name = "mpc"
 
     def __init__(
-        self, horizon_s: float = 3.0, plan_dt: float = 0.1, n_headings: int = 24,
+        self, horizon_s: float = 4.0, plan_dt: float = 0.1, n_headings: int = 24,
         speeds: Sequence[float] = (0.25, 0.5, 0.75, 1.0), margin: float = 0.1,
-        tau: float = 1.5, comfort: float = 0.4, w_collision: float = 10.0, w_proximity: float = 0.5,
-        w_progress: float = 1.0, w_smooth: float = 0.05,
+        tau: float = 1.5, comfort: float = 0.6, w_collision: float = 10.0,
+        w_proximity: float = 4.0, w_progress: float = 1.0, w_smooth: float = 0.05,
     ) -> None:
         if horizon_s <= 0 or plan_dt <= 0 or n_headings < 1 or len(speeds) == 0 or comfort <= 0:
             raise ValueError("mpc needs horizon_s > 0, plan_dt > 0, n_headings >= 1, speeds "
@@ -80,6 +85,17 @@ class MPCPlanner:
         self.margin, self.tau, self.comfort = float(margin), float(tau), float(comfort)
         self.w = (float(w_collision), float(w_proximity), float(w_progress), float(w_smooth))
         self.prev = np.zeros(2)
+
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        """The constructor's defaults, as JSON-able values.
+
+        A benchmark cell stores them resolved, so a changed default gives a new cell key
+        instead of reusing stale results.
+        """
+        sig = inspect.signature(cls.__init__)
+        return {k: (list(p.default) if isinstance(p.default, tuple) else p.default)
+                for k, p in sig.parameters.items() if k != "self"}
 
     # --- policy protocol ----------------------------------------------------------------
 

@@ -70,6 +70,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--planners", nargs="*", default=[], metavar="PREDICTOR",
                    help="one mpc row per predictor whose forecasts it reads (none, cv, oracle, "
                    "lstm, mif-ilm, mif-wlstm, ...)")
+    p.add_argument("--forecast-mode", default="auto", choices=["auto", "cached", "online"],
+                   help="how planner cells get forecasts (online: no day cache is built; for "
+                   "slow predictors on a few episodes)")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -193,8 +196,11 @@ def _benchmark(args: argparse.Namespace) -> int:
     for d in args.densities:
         cells += [baseline_cell(b, d, args.episodes, args.env_id, seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
-        cells += [planner_cell(p, d, args.episodes, args.env_id, seed_start=args.seed_start,
-                               record_trajectories=args.trajectories) for p in args.planners]
+        mode = {} if args.forecast_mode == "auto" else {
+            "observation": {"forecast_mode": args.forecast_mode}}
+        cells += [planner_cell(p, d, args.episodes, args.env_id, env=mode,
+                               seed_start=args.seed_start, record_trajectories=args.trajectories)
+                  for p in args.planners]
     for m in _find_models(args.models):
         for d in args.densities:
             c = model_cell(m, args.episodes, d if args.all_densities else None,

@@ -6,7 +6,8 @@ The observation is the forum env's layout with K = ``--peds`` pedestrian slots, 
 within 4 m of the robot, each with ``--top-n`` forecast trajectories at the default 8
 horizon points over 4 s (the env's default forecast spec) and random probabilities. Reports
 the median and the 90th percentile of the wall time of ``MPCPlanner.plan`` (the whole
-decision: interpolation, candidate costs, choice), one thread.
+decision: interpolation, candidate costs, choice), one thread, and the median CPU time (on a
+shared machine the wall-time tail is other processes' preemption).
 """
 
 from __future__ import annotations
@@ -57,16 +58,18 @@ def main(argv: list[str] | None = None) -> int:
     robot = np.array([7.9, 6.0])
     for o in obs:  # warm-up
         planner.plan(o, robot)
-    times = []
+    times, cpu = [], []
     for i in range(args.decisions):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         planner.plan(obs[i % len(obs)], robot)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     ms = np.asarray(times) * 1e3
     res = {"peds": args.peds, "top_n": args.top_n, "points": h,
            "candidates": len(planner.candidates(np.ones(2))), "plan_times": len(planner.times),
            "decisions": args.decisions, "median_ms": round(float(np.median(ms)), 3),
            "p90_ms": round(float(np.percentile(ms, 90)), 3),
+           "median_cpu_ms": round(float(np.median(cpu)) * 1e3, 3),
            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                       f"load {os.getloadavg()[0]:.1f}"}
     if args.json:

@@ -245,13 +245,31 @@ def _bar(n: int, on: bool) -> Any:
     return tqdm(total=n, desc="benchmark cells", disable=not on)
 
 
+def split_cell(cell: Mapping[str, Any], chunk: int) -> list[dict[str, Any]]:
+    """A cell as consecutive cells of at most ``chunk`` episodes (pooled again by label).
+
+    With a resumable grid a slow cell then keeps its finished part; only the first chunk
+    records trajectories.
+    """
+    eps = cell["episodes"]
+    out = []
+    for start in range(int(eps["start"]), int(eps["start"]) + int(eps["n"]), int(chunk)):
+        n = min(int(chunk), int(eps["start"]) + int(eps["n"]) - start)
+        out.append({**cell, "episodes": {"start": start, "n": n},
+                    "record_trajectories": cell.get("record_trajectories", 0)
+                    if start == eps["start"] else 0})
+    return out
+
+
 def check_same_episodes(results: Iterable[Mapping[str, Any]]) -> bool:
-    """Whether all cells of the same density saw identical episode seeds, starts and goals."""
-    keys: dict[int, list[tuple[Any, ...]]] = {}
+    """Whether all cells of the same density and seeds saw identical starts and goals."""
+    keys: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {}
     for res in results:
         eps = [(r["seed"], round(r["start_x"], 6), round(r["start_y"], 6),
                 round(r["goal_x"], 6), round(r["goal_y"], 6)) for r in res["records"]]
-        ref = keys.setdefault(int(res["cell"]["density"]), eps)
+        c = res["cell"]
+        ref = keys.setdefault((int(c["density"]), int(c["episodes"]["start"]),
+                               int(c["episodes"]["n"])), eps)
         if ref != eps:
             return False
     return True
@@ -267,8 +285,11 @@ def pooled_rows(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         recs = [r for m in members for r in m["records"]]
         seeds = sorted({m["cell"]["train_seed"] for m in members} - {None})
         trained = sorted({m["cell"].get("train_density") for m in members} - {None})
-        per_seed = [round(100 * m["summary"]["success"], 1) for m in
-                    sorted(members, key=lambda m: m["cell"]["train_seed"] or 0)]
+        by_seed: dict[int, list[Mapping[str, Any]]] = {}
+        for m in members:  # a cell split into episode chunks counts once per training seed
+            by_seed.setdefault(m["cell"]["train_seed"] or 0, []).extend(m["records"])
+        per_seed = [round(100 * sum(bool(r["success"]) for r in v) / max(len(v), 1), 1)
+                    for _, v in sorted(by_seed.items())]
         rows.append({"policy": label, "observation": members[0]["cell"]["observation"],
                      "density": density, "train_seeds": seeds, "train_densities": trained,
                      "success_by_seed": per_seed,

@@ -81,6 +81,8 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--env-id", default="CrowdNavForum-v0", help="env of the baselines")
     p.add_argument("--all-densities", action="store_true",
                    help="evaluate each model at every density, not only its training one")
+    p.add_argument("--chunk", type=int, default=None, metavar="N",
+                   help="run each cell as cells of N episodes (slow cells keep finished parts)")
     p.add_argument("--out", default="benchmark_out", help="output folder")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="finished cells are written here and reused (default: OUT/cells)")
@@ -189,6 +191,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         planner_cell,
         pooled_rows,
         run_grid,
+        split_cell,
         write_outputs,
     )
 
@@ -209,6 +212,10 @@ def _benchmark(args: argparse.Namespace) -> int:
                 cells.append(c)
     if not cells:
         raise CLIError("nothing to benchmark: no models found and no baselines given")
+    if args.chunk:
+        if args.chunk < 1:
+            raise CLIError(f"--chunk must be >= 1, got {args.chunk}")
+        cells = [part for c in cells for part in split_cell(c, args.chunk)]
     results = run_grid(cells, args.workers, progress=not args.json,
                        cache=args.cache or Path(args.out) / "cells")
     paths = write_outputs(results, args.out)

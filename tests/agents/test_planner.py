@@ -91,3 +91,18 @@ def test_planner_cells_on_the_forum(data_dir, tmp_path, monkeypatch):
     again = run_grid(cells, workers=1, progress=False, cache=tmp_path)
     assert json.dumps([r["records"] for r in again]) == json.dumps([r["records"] for r in results])
 
+
+
+def test_split_cell_pools_back_into_one_row(standin_path):
+    from agents.benchmark import baseline_cell, run_cell, split_cell
+
+    cell = baseline_cell("straight", 2, 5, standin_path, record_trajectories=1)
+    parts = split_cell(cell, 2)
+    assert [p["episodes"] for p in parts] == [{"start": 0, "n": 2}, {"start": 2, "n": 2},
+                                             {"start": 4, "n": 1}]
+    assert [p["record_trajectories"] for p in parts] == [1, 0, 0]
+    whole, pieces = run_cell(cell), [run_cell(p) for p in parts]
+    assert check_same_episodes([*pieces, *pieces])
+    (row,) = pooled_rows(pieces)
+    assert row["episodes"] == 5 and row["success"] == whole["summary"]["success"]
+    assert row["success_by_seed"] == [100 * whole["summary"]["success"]]

@@ -73,6 +73,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--forecast-mode", default="auto", choices=["auto", "cached", "online"],
                    help="how planner cells get forecasts (online: no day cache is built; for "
                    "slow predictors on a few episodes)")
+    p.add_argument("--online-forecasts", nargs="*", default=[], metavar="PREDICTOR",
+                   help="planner cells of these predictors use online forecasts, whatever "
+                   "--forecast-mode says")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -164,6 +167,12 @@ def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], 
     return run_cell(cell)["records"], {"git_revision": git_revision(), "seed": None}
 
 
+def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
+    """Env overrides of a planner cell: its forecast mode (none for "auto")."""
+    mode = "online" if predictor in args.online_forecasts else args.forecast_mode
+    return {} if mode == "auto" else {"observation": {"forecast_mode": mode}}
+
+
 def _find_models(paths: list[str] | None) -> list[Path]:
     from agents.artifact import read_metadata
 
@@ -199,9 +208,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     for d in args.densities:
         cells += [baseline_cell(b, d, args.episodes, args.env_id, seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
-        mode = {} if args.forecast_mode == "auto" else {
-            "observation": {"forecast_mode": args.forecast_mode}}
-        cells += [planner_cell(p, d, args.episodes, args.env_id, env=mode,
+        cells += [planner_cell(p, d, args.episodes, args.env_id, env=_forecast_env(args, p),
                                seed_start=args.seed_start, record_trajectories=args.trajectories)
                   for p in args.planners]
     for m in _find_models(args.models):
@@ -215,7 +222,9 @@ def _benchmark(args: argparse.Namespace) -> int:
     if args.chunk:
         if args.chunk < 1:
             raise CLIError(f"--chunk must be >= 1, got {args.chunk}")
-        cells = [part for c in cells for part in split_cell(c, args.chunk)]
+        parts = [part for c in cells for part in split_cell(c, args.chunk)]
+        # chunk by chunk across the rows, so that a stopped grid has the same seeds in each
+        cells = sorted(parts, key=lambda c: c["episodes"]["start"])
     results = run_grid(cells, args.workers, progress=not args.json,
                        cache=args.cache or Path(args.out) / "cells")
     paths = write_outputs(results, args.out)

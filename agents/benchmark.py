@@ -262,15 +262,22 @@ def split_cell(cell: Mapping[str, Any], chunk: int) -> list[dict[str, Any]]:
 
 
 def check_same_episodes(results: Iterable[Mapping[str, Any]]) -> bool:
-    """Whether all cells of the same density and seeds saw identical starts and goals."""
-    keys: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {}
+    """Whether every row of a density saw identical episode seeds, starts and goals.
+
+    A row is a (label, density) pair; the cells of one row (episode chunks, training seeds)
+    are pooled first, so a row split into chunks compares as a whole.
+    """
+    rows: dict[tuple[str, int], dict[int, tuple[Any, ...]]] = {}
     for res in results:
-        eps = [(r["seed"], round(r["start_x"], 6), round(r["start_y"], 6),
-                round(r["goal_x"], 6), round(r["goal_y"], 6)) for r in res["records"]]
-        c = res["cell"]
-        ref = keys.setdefault((int(c["density"]), int(c["episodes"]["start"]),
-                               int(c["episodes"]["n"])), eps)
-        if ref != eps:
+        eps = rows.setdefault((res["cell"]["label"], int(res["cell"]["density"])), {})
+        for r in res["records"]:
+            ep = (round(r["start_x"], 6), round(r["start_y"], 6), round(r["goal_x"], 6),
+                  round(r["goal_y"], 6))
+            if eps.setdefault(int(r["seed"]), ep) != ep:
+                return False
+    ref: dict[int, dict[int, tuple[Any, ...]]] = {}
+    for (_, density), eps in rows.items():
+        if ref.setdefault(density, eps) != eps:
             return False
     return True
 

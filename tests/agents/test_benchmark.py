@@ -74,7 +74,7 @@ def test_grid_in_a_process_pool_writes_tables_and_plots(tiny_models, standin_pat
 
 def test_check_same_episodes_detects_a_mismatch(tiny_models, standin_path):
     a = run_cell(baseline_cell("straight", 2, 2, standin_path))
-    b = run_cell(baseline_cell("straight", 2, 2, standin_path, seed_start=7))
+    b = run_cell(baseline_cell("orca", 2, 2, standin_path, seed_start=7))
     assert not check_same_episodes([a, b])
 
 

@@ -33,7 +33,7 @@ is the progress to the goal over the look-ahead; the last one penalises changes 
 Candidates: stop, and ``n_headings`` headings (the first toward the goal) x ``speeds``
 (fractions of v_max), plus the previous velocity. Everything is one vectorised numpy
 evaluation of (candidates x trajectories x plan times) distances: at 10 pedestrians x 3
-trajectories x 30 plan times x 98 candidates that is about 90k distances, well under the
+trajectories x 40 plan times (4 s) x 98 candidates that is about 118k distances, within the
 2 ms budget per decision (``scripts/bench_planner.py``). A torch sampler such as
 ``pytorch-mppi`` would buy nothing here: its iterative importance sampling over action
 sequences needs tens of samples x iterations per decision plus torch's per-call overhead
@@ -109,12 +109,14 @@ class MPCPlanner:
         knots = (u.spec_f.sub + 1) * u.dt if "forecast" in shapes else None
         self.setup(int(shapes["pedestrians"][0]), shapes.get("forecast"), knots,
                    float(u.v_max), float(u.config["goal_tolerance"]),
-                   float(u.r_robot + u.r_ped), u.scene().bounds, float(u.r_robot))
+                   float(u.r_robot + u.r_ped), u.scene().bounds, float(u.r_robot),
+                   float(u.dt_action))
 
     def setup(
         self, k: int, forecast_shape: tuple[int, ...] | None, knot_times: np.ndarray | None,
         v_max: float, goal_tolerance: float, contact: float,
         bounds: tuple[float, float, float, float], robot_radius: float,
+        dt_action: float = 0.2,
     ) -> None:
         """Configure the planner without an env (what :meth:`reset` reads from it).
 
@@ -127,6 +129,7 @@ class MPCPlanner:
             contact: robot + pedestrian radius [m].
             bounds: floor (x_min, y_min, x_max, y_max) [m].
             robot_radius: [m] (the robot's centre stays this far inside the floor).
+            dt_action: seconds one action lasts [s] (the last step slows to stop at the goal).
         """
         self.k, self.f_shape = int(k), forecast_shape
         self.uses_forecast = forecast_shape is not None
@@ -140,6 +143,7 @@ class MPCPlanner:
             self.interp = np.stack([np.interp(self.times, knots, eye[i])
                                     for i in range(len(knots))], axis=1)  # (J, H + 1)
         self.v_max, self.tol, self.contact = float(v_max), float(goal_tolerance), float(contact)
+        self.dt_action = float(dt_action)
         self.lo = np.asarray(bounds[:2], float) + robot_radius
         self.hi = np.asarray(bounds[2:], float) - robot_radius
         self.prev = np.zeros(2)
@@ -193,8 +197,8 @@ class MPCPlanner:
         best = cands[int(np.argmin(cost))]
         dist = float(np.hypot(*goal))
         speed = float(np.hypot(*best))
-        if speed > 1e-9 and dist < speed * self.plan_dt * 2:  # do not overshoot the goal
-            best = best / speed * min(speed, dist / (self.plan_dt * 2))
+        if speed > 1e-9 and dist < speed * self.dt_action:  # do not overshoot the goal
+            best = best / speed * (dist / self.dt_action)
         self.prev = best.copy()
         return best
 

@@ -7,6 +7,7 @@ heavy imports happen inside the handlers so ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--online-forecasts", nargs="*", default=[], metavar="PREDICTOR",
                    help="planner cells of these predictors use online forecasts, whatever "
                    "--forecast-mode says")
+    p.add_argument("--predictor-config", action="append", default=[], metavar="PRED=JSON",
+                   help="predictor config of the planner cells of PRED, e.g. "
+                   "'mif-wlstm={\"goal_slots\": 1}' (repeatable; default: its defaults)")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -181,7 +185,21 @@ def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], 
 def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
     """Env overrides of a planner cell: its forecast mode (none for "auto")."""
     mode = "online" if predictor in args.online_forecasts else args.forecast_mode
-    return {} if mode == "auto" else {"observation": {"forecast_mode": mode}}
+    obs: dict[str, Any] = {} if mode == "auto" else {"forecast_mode": mode}
+    for item in args.predictor_config:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise CLIError(f"--predictor-config wants PRED=JSON, got {item!r}")
+        if name != predictor:
+            continue
+        try:
+            cfg = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CLIError(f"--predictor-config {name}: not JSON: {exc}") from exc
+        if not isinstance(cfg, dict):
+            raise CLIError(f"--predictor-config {name}: must be a JSON object, got {text!r}")
+        obs["predictor_config"] = cfg
+    return {"observation": obs} if obs else {}
 
 
 def _find_models(paths: list[str] | None) -> list[Path]:

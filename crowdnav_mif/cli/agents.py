@@ -80,6 +80,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--predictor-config", action="append", default=[], metavar="PRED=JSON",
                    help="predictor config of the planner cells of PRED, e.g. "
                    "'mif-wlstm={\"goal_slots\": 1}' (repeatable; default: its defaults)")
+    p.add_argument("--pedestrians", default="replay", choices=["replay", "reactive"],
+                   help="replayed pedestrians (default) or reactive ones that yield to the "
+                   "robot (env config 'pedestrians')")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -236,16 +239,19 @@ def _benchmark(args: argparse.Namespace) -> int:
     )
 
     cells: list[dict[str, Any]] = []
+    peds = {"pedestrians": args.pedestrians} if args.pedestrians != "replay" else {}
     for d in args.densities:
-        cells += [baseline_cell(b, d, args.episodes, args.env_id, seed_start=args.seed_start,
+        cells += [baseline_cell(b, d, args.episodes, args.env_id, env=peds,
+                                seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
-        cells += [planner_cell(p, d, args.episodes, args.env_id, env=_forecast_env(args, p),
+        cells += [planner_cell(p, d, args.episodes, args.env_id,
+                               env={**_forecast_env(args, p), **peds},
                                seed_start=args.seed_start, record_trajectories=args.trajectories)
                   for p in args.planners]
     for m in _find_models(args.models):
         for d in args.densities:
             c = model_cell(m, args.episodes, d if args.all_densities else None,
-                           args.seed_start, record_trajectories=args.trajectories)
+                           args.seed_start, env=peds, record_trajectories=args.trajectories)
             if args.all_densities or c["density"] == d:
                 cells.append(c)
     if not cells:

@@ -7,6 +7,7 @@ heavy imports happen inside the handlers so ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,12 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--online-forecasts", nargs="*", default=[], metavar="PREDICTOR",
                    help="planner cells of these predictors use online forecasts, whatever "
                    "--forecast-mode says")
+    p.add_argument("--predictor-config", action="append", default=[], metavar="PRED=JSON",
+                   help="predictor config of the planner cells of PRED, e.g. "
+                   "'mif-wlstm={\"goal_slots\": 1}' (repeatable; default: its defaults)")
+    p.add_argument("--pedestrians", default="replay", choices=["replay", "reactive"],
+                   help="replayed pedestrians (default) or reactive ones that yield to the "
+                   "robot (env config 'pedestrians')")
     p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed-start", type=int, default=0)
@@ -181,7 +188,21 @@ def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], 
 def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
     """Env overrides of a planner cell: its forecast mode (none for "auto")."""
     mode = "online" if predictor in args.online_forecasts else args.forecast_mode
-    return {} if mode == "auto" else {"observation": {"forecast_mode": mode}}
+    obs: dict[str, Any] = {} if mode == "auto" else {"forecast_mode": mode}
+    for item in args.predictor_config:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise CLIError(f"--predictor-config wants PRED=JSON, got {item!r}")
+        if name != predictor:
+            continue
+        try:
+            cfg = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CLIError(f"--predictor-config {name}: not JSON: {exc}") from exc
+        if not isinstance(cfg, dict):
+            raise CLIError(f"--predictor-config {name}: must be a JSON object, got {text!r}")
+        obs["predictor_config"] = cfg
+    return {"observation": obs} if obs else {}
 
 
 def _find_models(paths: list[str] | None) -> list[Path]:
@@ -218,16 +239,19 @@ def _benchmark(args: argparse.Namespace) -> int:
     )
 
     cells: list[dict[str, Any]] = []
+    peds = {"pedestrians": args.pedestrians} if args.pedestrians != "replay" else {}
     for d in args.densities:
-        cells += [baseline_cell(b, d, args.episodes, args.env_id, seed_start=args.seed_start,
+        cells += [baseline_cell(b, d, args.episodes, args.env_id, env=peds,
+                                seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
-        cells += [planner_cell(p, d, args.episodes, args.env_id, env=_forecast_env(args, p),
+        cells += [planner_cell(p, d, args.episodes, args.env_id,
+                               env={**_forecast_env(args, p), **peds},
                                seed_start=args.seed_start, record_trajectories=args.trajectories)
                   for p in args.planners]
     for m in _find_models(args.models):
         for d in args.densities:
             c = model_cell(m, args.episodes, d if args.all_densities else None,
-                           args.seed_start, record_trajectories=args.trajectories)
+                           args.seed_start, env=peds, record_trajectories=args.trajectories)
             if args.all_densities or c["density"] == d:
                 cells.append(c)
     if not cells:

@@ -1,7 +1,7 @@
-# env config of docs/img/episode.gif (crowdnav-mif render-episode --config docs/img/episode.yaml)
-density: 3
-split: test
-days: [24Aug, 12Sep]
-observation:
-  predictor: mif-ilm
-  predictor_config: {nti: 3}
+env:
+  split: test
+  density: 3
+  observation:
+    predictor: mif-wlstm
+    k_nearest: 10
+    predictor_config: {goal_slots: 1, filter_goal_slots: 1}

@@ -1,5 +1,7 @@
 """Non-learned baseline policies, reading the world through ``env.unwrapped.scene()``.
 
+- ``random``: uniform random actions from a generator re-seeded at every reset (so an
+  episode seed gives the same episode every time).
 - ``stay``: never moves (the floor of the benchmark: every collision it has is a pedestrian
   walking into it).
 - ``straight``: head for the goal at full speed, ignoring everyone.
@@ -48,6 +50,24 @@ class Stay:
     def act(self, obs: Any, env: gym.Env) -> np.ndarray:
         """The zero action."""
         return np.zeros(2, dtype=np.float32)
+
+
+class RandomPolicy:
+    """Uniform random actions in [-1, 1]^2, re-seeded with ``seed`` at every reset."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+
+    def reset(self, env: gym.Env) -> None:
+        """Restart the generator."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, obs: Any, env: gym.Env) -> np.ndarray:
+        """A uniform random action."""
+        return self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
 
 
 class StraightToGoal:
@@ -130,6 +150,7 @@ def _mpc(**kwargs: Any) -> Any:
 
 #: baseline name -> factory (keyword arguments from the benchmark's policy config)
 BASELINES: dict[str, Callable[..., Any]] = {
+    "random": RandomPolicy,
     "stay": Stay,
     "straight": StraightToGoal,
     "orca": ORCAPolicy,

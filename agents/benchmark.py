@@ -123,16 +123,17 @@ def model_cell(
     }
 
 
-def _policy_for(cell: Mapping[str, Any]) -> Any:
+def cell_setup(cell: Mapping[str, Any]) -> Any:
+    """The cell's policy and env as an :class:`agents.rollout.PolicySetup`."""
+    from agents.rollout import PolicySetup, load_policy, policy_setup, require_training_data
+
     if cell["policy"] == "ppo":
-        from agents.artifact import load_model
-        from agents.evaluate import SB3Policy
-
-        model, _ = load_model(cell["model"])
-        return SB3Policy(model, name=cell["label"])
-    from agents.baselines import make_baseline
-
-    return make_baseline(cell["policy"], **cell.get("policy_kwargs", {}))
+        loaded = load_policy(cell["model"], name=cell["label"], check_data=False)
+        require_training_data(cell["model"], loaded.meta, cell["env"])
+        return PolicySetup(loaded.policy, cell["env_id"], dict(cell["env"]),
+                           dict(cell.get("obs_options", {})), loaded.meta)
+    return policy_setup(cell["policy"], cell["env"], cell["env_id"],
+                        **cell.get("policy_kwargs", {}))
 
 
 def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
@@ -144,15 +145,16 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     """
     import torch
 
-    from agents.evaluate import episode_seeds, run_episodes
-    from agents.train import make_env
+    from agents.evaluate import episode_seeds
+    from agents.rollout import run_episodes
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    env = make_env(cell["env_id"], cell["env"], **cell.get("obs_options", {}))
+    setup = cell_setup(cell)
+    env = setup.make_env()
     try:
         eps = cell["episodes"]
-        recs = run_episodes(env, _policy_for(cell), episode_seeds(eps["n"], eps["start"]),
+        recs = run_episodes(env, setup.policy, episode_seeds(eps["n"], eps["start"]),
                             record_trajectories=int(cell.get("record_trajectories", 0)))
     finally:
         env.close()

@@ -41,43 +41,21 @@ def shipped_policies(policy_dir: str | Path = POLICY_DIR) -> list[Path]:
 
 
 def record_gif(model_path: str | Path, path: str | Path, seed: int = 0,
-               density: int | None = None, max_frames: int = 400) -> dict[str, Any]:
-    """Roll out a saved model on one held-out episode with ``render_mode="rgb_array"``.
+               density: int | None = None) -> dict[str, Any]:
+    """Roll out a saved model on one held-out episode (seed ``seed``) and write a GIF.
 
     Returns:
         ``{"gif": path, "frames": n, "success": bool, "collision": bool}``.
     """
-    import imageio.v3 as iio
-    import numpy as np
     import torch
 
-    from agents.artifact import load_model
-    from agents.config import heldout_env_config, obs_options
-    from agents.train import make_env
+    from agents.rollout import load_policy, record_episode
 
     torch.set_num_threads(1)  # batch-1 inference
-    model, meta = load_model(model_path)
-    cfg = meta["config"]
     extra = {"density": int(density)} if density is not None else {}
-    env = make_env(cfg["env_id"], heldout_env_config(cfg, **extra), render_mode="rgb_array",
-                   **obs_options(cfg))
-    try:
-        obs, info = env.reset(seed=int(seed))
-        frames = [np.asarray(env.render())]
-        for _ in range(max_frames):
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            frames.append(np.asarray(env.render()))
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fps = int(env.metadata.get("render_fps", 5) or 5)
-    iio.imwrite(out, np.stack(frames), duration=int(1000 / fps), loop=0)
-    return {"gif": str(out), "frames": len(frames), "success": bool(info.get("success")),
-            "collision": bool(info.get("collision"))}
+    _, doc = record_episode(path, load_policy(model_path, extra), seed=seed)
+    return {"gif": doc["out"], "frames": doc["frames"], "success": doc["info"]["success"],
+            "collision": doc["info"]["collision"]}
 
 
 def run_demo(

@@ -35,80 +35,12 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from agents.artifact import build_metadata, stamp_model
 from agents.config import eval_env_config, obs_options, run_name, validate_env_configs
+from agents.rollout import EpisodeSeeds, make_env  # noqa: F401  (public here too)
 from crowdnav_mif.io import atomic_write
-
-
-class EpisodeSeeds(gym.Wrapper):
-    """Resets through a fixed list of episode seeds (cycling) and adds ``info["is_success"]``.
-
-    ``rewind()`` restarts the list, so every evaluation sees the same held-out episodes and the
-    learning curve is not blurred by episode sampling noise.
-    """
-
-    def __init__(self, env: gym.Env, seeds: Sequence[int] | None = None) -> None:
-        super().__init__(env)
-        self.seeds = list(seeds) if seeds is not None else None
-        self._next = 0
-
-    def rewind(self) -> None:
-        """Start again from the first seed."""
-        self._next = 0
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Reset with the next listed seed unless one is given."""
-        if seed is None and self.seeds:
-            seed = self.seeds[self._next % len(self.seeds)]
-            self._next += 1
-        return self.env.reset(seed=seed, options=options)
-
-    def step(self, action: Any):
-        """Step; at episode end copy ``success`` to SB3's ``is_success``."""
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if (terminated or truncated) and "success" in info:
-            info = {**info, "is_success": bool(info["success"])}
-        return obs, reward, terminated, truncated, info
-
-
-def make_env(
-    env_id: str, env_config: Mapping[str, Any], seeds: Sequence[int] | None = None,
-    render_mode: str | None = None, drop_observations: Sequence[str] = (),
-    forecast_subset: Mapping[str, Any] | None = None, goal_frame: bool = False,
-) -> EpisodeSeeds:
-    """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
-
-    ``drop_observations`` names Dict entries removed before the policy sees them
-    (``FilterObservation``); a non-empty ``forecast_subset`` (``top_n``, ``points``) reduces
-    the forecast (:class:`agents.obs_wrappers.ForecastSubset`); ``goal_frame`` puts
-    observations and actions in the goal-aligned frame (:class:`~agents.obs_wrappers.GoalFrame`).
-    Importing ``crowdnav_mif``
-    registers the forum ids, also inside SubprocVecEnv workers.
-    """
-    import crowdnav_mif  # noqa: F401  (registers the Gymnasium ids)
-
-    kwargs: dict[str, Any] = {"config": dict(env_config)}
-    if render_mode is not None:
-        kwargs["render_mode"] = render_mode
-    env = gym.make(env_id, **kwargs)
-    if forecast_subset and "forecast" in env.observation_space.spaces:
-        from agents.obs_wrappers import ForecastSubset
-
-        env = ForecastSubset(env, **dict(forecast_subset))
-    if drop_observations:
-        keys = list(env.observation_space.spaces)
-        unknown = sorted(set(drop_observations) - set(keys))
-        if unknown:
-            raise ValueError(f"drop_observations: no entry '{unknown[0]}' (entries: {keys})")
-        env = gym.wrappers.FilterObservation(env, [k for k in keys if k not in drop_observations])
-    if goal_frame:
-        from agents.obs_wrappers import GoalFrame
-
-        env = GoalFrame(env)
-    return EpisodeSeeds(env, seeds)
 
 
 @dataclass

@@ -86,10 +86,10 @@ def _episode_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str,
         info = record_gif(policies[0], out / "episode.gif", seed=args.seed)
         info["policy"] = str(policies[0])
     else:  # no shipped policy: the straight-to-goal baseline
-        from envs.recording import record_episode
+        from agents.rollout import policy_setup, record_episode
 
-        rec = record_episode(out / "episode.gif", policy="straight", seed=args.seed,
-                             config={"observation": {"predictor": "cv"}})
+        _, rec = record_episode(out / "episode.gif", policy_setup(
+            "straight", {"observation": {"predictor": "cv"}}), seed=args.seed)
         end = rec["info"]
         info = {"gif": rec["out"], "frames": rec["frames"], "policy": "straight",
                 "success": bool(end.get("success")), "collision": bool(end.get("collision"))}

@@ -1,7 +1,9 @@
 """``crowdnav-mif render-episode``: one environment episode as a GIF or MP4.
 
-Policies: ``random``, ``straight`` (full speed to the goal), a baseline of
-``agents.baselines`` (e.g. ``orca``), or a saved SB3 model ``.zip``.
+Policies: a baseline of ``agents.baselines`` (``random``, ``stay``, ``straight``, ``orca``,
+``mpc``), or a saved SB3 model ``.zip``, run in the env it was trained for (split "test":
+held-out pedestrians) with its observation options (``agents.rollout.load_policy``).
+For a model, ``--config`` / ``--density`` / ``--data`` override its env.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--policy", default="straight",
-                   help="random | straight | <baseline name> | MODEL.zip (default: straight)")
+                   help="<baseline name> (random, stay, straight, orca, mpc) | MODEL.zip "
+                   "(default: straight)")
     p.add_argument("--out", default="episode.gif", help="output .gif or .mp4 (default episode.gif)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--config", default=None, metavar="FILE",
@@ -50,58 +53,41 @@ def _env_config(args: argparse.Namespace) -> dict[str, Any]:
     return cfg
 
 
-def _policy(name: str, seed: int) -> Any:
-    from envs.recording import random_policy, straight_to_goal
+def _setup(args: argparse.Namespace) -> Any:
+    """The policy and its env (agents.rollout): a model zip or a baseline by name."""
+    from agents.artifact import PolicyLoadError
+    from agents.rollout import policy_setup
+    from crowdnav_mif.paths import DataNotFoundError
 
-    if name == "random":
-        return random_policy(seed)
-    if name == "straight":
-        return straight_to_goal
+    name, cfg = args.policy, _env_config(args)
     if name.endswith(".zip"):
-        return _model_policy(name)
+        from pathlib import Path
+
+        if not Path(name).is_file():
+            raise CLIError(f"model file not found: {name}")
+        if args.predictor:
+            raise CLIError("--predictor does not apply to a saved model: its observation "
+                           "module is part of the model")
+        try:
+            return policy_setup(name, cfg)
+        except (PolicyLoadError, DataNotFoundError) as exc:
+            raise CLIError(str(exc)) from exc
+    kwargs = {"seed": args.seed} if name == "random" else {}
     try:
-        from agents.baselines import make_baseline
-    except ImportError as exc:
-        raise CLIError(f"unknown policy '{name}' (agents.baselines unavailable)") from exc
-    try:
-        base = make_baseline(name)
+        return policy_setup(name, cfg, args.env_id, **kwargs)
     except ValueError as exc:
         raise CLIError(str(exc)) from exc
-    state = {"reset": False}
-
-    def act(obs: Any, env: Any) -> Any:
-        if not state["reset"] and hasattr(base, "reset"):
-            base.reset(env)
-            state["reset"] = True
-        return base.act(obs, env)
-
-    return act
-
-
-def _model_policy(path: str) -> Any:
-    from pathlib import Path
-
-    if not Path(path).is_file():
-        raise CLIError(f"model file not found: {path}")
-    try:
-        from agents.artifact import load_model
-
-        model, _ = load_model(path)
-    except (ImportError, ValueError):
-        from stable_baselines3 import PPO
-
-        model = PPO.load(path, device="cpu")
-    return lambda obs, env: model.predict(obs, deterministic=True)[0]
 
 
 def run(args: argparse.Namespace) -> int:
     """Record the episode and report where it went."""
-    from envs.recording import record_episode
+    from agents.rollout import record_episode
 
     if not args.out.lower().endswith((".gif", ".mp4")):
         raise CLIError(f"--out must end in .gif or .mp4, got {args.out}")
-    doc = record_episode(args.out, _policy(args.policy, args.seed), seed=args.seed,
-                         config=_env_config(args), env_id=args.env_id, every=args.every)
+    if args.every < 1:
+        raise CLIError(f"--every must be >= 1, got {args.every}")
+    _, doc = record_episode(args.out, _setup(args), seed=args.seed, every=args.every)
     if args.json:
         emit_json(doc)
     else:

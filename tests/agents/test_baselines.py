@@ -32,6 +32,6 @@ def test_baselines_on_the_standin_env_and_unknown_name():
     straight = summarize([r.as_row() for r in run_episodes(env, StraightToGoal(), range(10))])
     orca = summarize([r.as_row() for r in run_episodes(env, make_baseline("orca"), range(10))])
     assert orca["collision"].value < straight["collision"].value
-    msg = "unknown baseline 'rvo' \\(known: stay, straight, orca, mpc\\)"
+    msg = "unknown baseline 'rvo' \\(known: random, stay, straight, orca, mpc\\)"
     with pytest.raises(ValueError, match=msg):
         make_baseline("rvo")

@@ -25,19 +25,18 @@ Cell keys::
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import math
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
 from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
+from agents.pool import worker_pool
 from agents.stats import RATE_KEYS, summarize, summary_row
 
 
@@ -219,8 +218,7 @@ def run_grid(
             _store(cache_dir, results[i])
             bar.update(1)
     else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                 initializer=own_session) as pool:
+        with worker_pool(workers) as pool:  # Ctrl-C / SIGTERM: cancel and end the workers
             futs = {pool.submit(run_cell, dict(cells[i])): i for i in todo}
             for fut in as_completed(futs):
                 results[futs[fut]] = res = fut.result()
@@ -228,17 +226,6 @@ def run_grid(
                 bar.update(1)
     bar.close()
     return [r for r in results if r is not None]
-
-
-def own_session() -> None:
-    """Pool-worker initializer: start a new session.
-
-    With the kernel's autogroup scheduler, CPU time is shared between sessions, so workers
-    of one pool would otherwise split a single share between them; in their own sessions
-    they get the same per-process share as any separately started job.
-    """
-    with contextlib.suppress(OSError):
-        os.setsid()
 
 
 def _bar(n: int, on: bool) -> Any:

@@ -20,8 +20,6 @@ import json
 import shutil
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -32,13 +30,13 @@ from agents.benchmark import (
     baseline_cell,
     markdown_rows,
     model_cell,
-    own_session,
     pooled_rows,
     run_grid,
     write_outputs,
 )
 from agents.config import load_agent_config, run_name
 from agents.plots import plot_curves
+from agents.pool import worker_pool
 from agents.train import judge_convergence, read_curve, train
 from crowdnav_mif.cli.common import markdown_table
 
@@ -95,8 +93,7 @@ def _train_one(cfg: dict[str, Any], runs: str) -> dict[str, Any]:
 
 def train_all(cfgs: list[dict[str, Any]], args: argparse.Namespace) -> list[dict[str, Any]]:
     done = []
-    with ProcessPoolExecutor(args.parallel, mp_context=get_context("spawn"),
-                             initializer=own_session) as pool:
+    with worker_pool(args.parallel) as pool:
         futs = [pool.submit(_train_one, c, args.runs) for c in cfgs]
         for f in futs:
             r = f.result()

@@ -1,0 +1,80 @@
+"""Process pools that die with their parent and stop on Ctrl-C / SIGTERM.
+
+:func:`worker_pool` is a spawn-context ``ProcessPoolExecutor`` whose workers
+
+- stay in the parent's session and process group (no ``setsid``), so a terminal's Ctrl-C,
+  ``timeout`` and job control reach the whole job;
+- ignore SIGINT themselves (the parent decides: no traceback from every worker), and on
+  Linux get SIGTERM from the kernel when the parent dies (``PR_SET_PDEATHSIG``), so even a
+  SIGKILLed parent leaves no orphans.
+
+Inside the ``with`` block SIGTERM in the parent raises :class:`KeyboardInterrupt` like
+SIGINT does; on any exception the outstanding futures are cancelled and the workers are
+terminated (then killed if they do not end within a second) before the exception goes on.
+A forecast-cache lock a terminated worker held is released by the kernel (``flock``) and
+taken over by the next process (:func:`envs.cache_store.build_lock`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from typing import Any
+
+#: prctl option: signal sent to this process when its parent thread exits (linux/prctl.h)
+_PR_SET_PDEATHSIG = 1
+
+
+def worker_init(parent_pid: int | None = None) -> None:
+    """Pool-worker initializer: ignore SIGINT, die (SIGTERM) with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(OSError, AttributeError):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if parent_pid is not None and os.getppid() != parent_pid:  # parent died before prctl
+        os._exit(1)
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+def stop_workers(pool: ProcessPoolExecutor, grace_s: float = 1.0) -> None:
+    """Cancel outstanding futures and end every worker process of ``pool`` now."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(grace_s)
+            if p.is_alive():
+                p.kill()
+                p.join(grace_s)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A spawn pool of ``workers`` processes that SIGINT / SIGTERM / errors shut down."""
+    pool = ProcessPoolExecutor(int(workers), mp_context=get_context("spawn"),
+                               initializer=worker_init, initargs=(os.getpid(),))
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    try:
+        yield pool
+    except BaseException:
+        stop_workers(pool)
+        raise
+    else:
+        pool.shutdown(wait=True)
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, old)

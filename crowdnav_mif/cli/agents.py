@@ -11,7 +11,15 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_mif.cli.common import CLIError, add_json_flag, emit_json, markdown_table
+from crowdnav_mif.cli.common import (
+    CLIError,
+    add_json_flag,
+    check_names,
+    check_number,
+    emit_json,
+    env_predictor_names,
+    markdown_table,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -137,6 +145,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     from agents.evaluate import evaluate_model
     from agents.stats import RATE_KEYS, summarize, summary_row
 
+    check_number("--episodes", args.episodes, 1)
+    check_number("--seed-start", args.seed_start, 0)
+    check_number("--density", args.density, 1)
+    check_names("--predictor", [args.predictor], env_predictor_names())
     if not Path(args.model).is_file():
         rows, meta = _evaluate_baseline(args)
     else:
@@ -223,7 +235,30 @@ def _find_models(paths: list[str] | None) -> list[Path]:
     return found
 
 
+def _check_benchmark(args: argparse.Namespace) -> None:
+    """The benchmark's arguments, checked before any cell or worker starts."""
+    from agents.baselines import BASELINES
+
+    check_names("--baselines", args.baselines, BASELINES)
+    check_names("--planners", args.planners, env_predictor_names())
+    check_names("--online-forecasts", args.online_forecasts, env_predictor_names())
+    for d in args.densities:
+        check_number("--densities", d, 1)
+    check_number("--episodes", args.episodes, 1)
+    check_number("--seed-start", args.seed_start, 0)
+    check_number("--workers", args.workers, 1)
+    check_number("--trajectories", args.trajectories, 0)
+    check_number("--chunk", args.chunk, 1)
+    for item in args.predictor_config:
+        name = item.partition("=")[0]
+        if name not in args.planners:
+            raise CLIError(f"--predictor-config {name}: no planner row of that predictor "
+                           f"(--planners: {' '.join(args.planners) or 'none'})")
+        _forecast_env(args, name)  # JSON errors now, not in a worker
+
+
 def _benchmark(args: argparse.Namespace) -> int:
+    _check_benchmark(args)
     from agents.benchmark import (
         baseline_cell,
         markdown_rows,

@@ -5,11 +5,44 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterable
 from typing import Any
 
 
 class CLIError(Exception):
     """An error to print as one line on stderr with a non-zero exit (no traceback)."""
+
+
+def check_number(flag: str, value: float | None, low: float | None = None,
+                 high: float | None = None, low_ok: bool = True) -> None:
+    """Raise :class:`CLIError` unless ``value`` (None: not given) lies in [low, high].
+
+    With ``low_ok=False`` the bound is exclusive (``> low``). The message names the flag:
+    ``--episodes must be >= 1, got 0``.
+    """
+    if value is None:
+        return
+    if value != value or value in (float("inf"), float("-inf")):
+        raise CLIError(f"{flag} must be a finite number, got {value}")
+    if low is not None and (value < low or (not low_ok and value == low)):
+        raise CLIError(f"{flag} must be {'>=' if low_ok else '>'} {low}, got {value}")
+    if high is not None and value > high:
+        raise CLIError(f"{flag} must be <= {high}, got {value}")
+
+
+def check_names(flag: str, names: Iterable[str], known: Iterable[str]) -> None:
+    """Raise :class:`CLIError` naming the first unknown name and the known ones."""
+    known = list(known)
+    for n in names:
+        if n not in known:
+            raise CLIError(f"{flag}: unknown name '{n}' (known: {', '.join(known)})")
+
+
+def env_predictor_names() -> list[str]:
+    """Predictor names the env's ``observation.predictor`` accepts."""
+    from crowdnav_mif.predictors.base import available_predictors
+
+    return ["none", *available_predictors(), "oracle"]
 
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:

@@ -18,7 +18,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from crowdnav_mif.cli.common import add_data_flag, add_json_flag, emit_json, markdown_table
+from crowdnav_mif.cli.common import (
+    add_data_flag,
+    add_json_flag,
+    check_number,
+    emit_json,
+    markdown_table,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,6 +50,8 @@ def _say(msg: str, quiet: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo; returns the exit code."""
+    check_number("--episodes", args.episodes, 1)
+    check_number("--seed", args.seed, 0)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     quiet = bool(args.json)

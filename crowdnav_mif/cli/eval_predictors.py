@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from crowdnav_mif.cli.common import CLIError, add_data_flag, add_json_flag, emit_json
+from crowdnav_mif.cli.common import (
+    CLIError,
+    add_data_flag,
+    add_json_flag,
+    check_names,
+    check_number,
+    emit_json,
+)
 
 
 def _floats(s: str) -> tuple[float, ...]:
@@ -68,7 +75,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handler."""
     from crowdnav_mif.evaluation.pipeline import EvalConfig, run_all
+    from crowdnav_mif.predictors.base import available_predictors
 
+    check_names("--models", args.models, ("ilm", "wlstm"))
+    check_names("--baselines", args.baselines, available_predictors())
+    for t in args.taus:
+        check_number("--taus", t, 0.0, low_ok=False)
+    for flag, val in (("--concurrency", args.concurrency), ("--stride", args.stride),
+                      ("--threads", args.threads), ("--workers", args.workers),
+                      ("--goal-slots", args.goal_slots),
+                      ("--filter-goal-slots", args.filter_goal_slots)):
+        check_number(flag, val, 1)
+    if not args.models and not args.baselines:
+        raise CLIError("nothing to evaluate: --models and --baselines are both empty")
     bad = set(args.parts) - {"table3", "filter", "figures"}
     if bad:
         raise CLIError(f"unknown part(s): {', '.join(sorted(bad))}")

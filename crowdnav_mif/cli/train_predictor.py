@@ -14,6 +14,7 @@ from crowdnav_mif.cli.common import (
     CLIError,
     add_data_flag,
     add_json_flag,
+    check_number,
     emit_json,
     markdown_table,
 )
@@ -86,6 +87,15 @@ def _run(args: argparse.Namespace) -> int:
 
     from crowdnav_mif.predictors import training as tr
 
+    for flag, val, low in (("--epochs", args.epochs, 1), ("--batch-size", args.batch_size, 1),
+                           ("--patience", args.patience, 0),
+                           ("--checkpoint-every", args.checkpoint_every, 1),
+                           ("--threads", args.threads, 1), ("--max-tracks", args.max_tracks, 1),
+                           ("--max-batches", args.max_batches, 1), ("--seed", args.seed, 0),
+                           ("--window", getattr(args, "window", None), 1),
+                           ("--horizon", getattr(args, "horizon", None), 1)):
+        check_number(flag, val, low)
+    check_number("--lr", args.lr, 0.0, 1.0, low_ok=False)
     torch.set_num_threads(max(1, args.threads))
     cfg = tr.TrainConfig(
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, patience=args.patience,

@@ -1,0 +1,61 @@
+"""Arguments are checked in the parent, before any worker starts: one line, non-zero exit."""
+
+from __future__ import annotations
+
+import pytest
+
+from crowdnav_mif.cli import main
+
+CASES = [
+    (["benchmark", "--baselines", "nosuch"],
+     "crowdnav-mif benchmark: error: --baselines: unknown name 'nosuch' "
+     "(known: random, stay, straight, orca, mpc)"),
+    (["benchmark", "--planners", "cvv"],
+     "crowdnav-mif benchmark: error: --planners: unknown name 'cvv' (known: none, cv, ilm, "
+     "ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle)"),
+    (["benchmark", "--episodes", "0"],
+     "crowdnav-mif benchmark: error: --episodes must be >= 1, got 0"),
+    (["benchmark", "--densities", "1", "0"],
+     "crowdnav-mif benchmark: error: --densities must be >= 1, got 0"),
+    (["benchmark", "--workers", "0"],
+     "crowdnav-mif benchmark: error: --workers must be >= 1, got 0"),
+    (["benchmark", "--planners", "none", "--predictor-config", "cv={}"],
+     "crowdnav-mif benchmark: error: --predictor-config cv: no planner row of that predictor "
+     "(--planners: none)"),
+    (["eval-predictors", "--models", "nosuch"],
+     "crowdnav-mif eval-predictors: error: --models: unknown name 'nosuch' (known: ilm, wlstm)"),
+    (["eval-predictors", "--taus", "0"],
+     "crowdnav-mif eval-predictors: error: --taus must be > 0.0, got 0.0"),
+    (["train-lstm", "--epochs", "-1"],
+     "crowdnav-mif train-lstm: error: --epochs must be >= 1, got -1"),
+    (["train-wlstm", "--lr", "0"],
+     "crowdnav-mif train-wlstm: error: --lr must be > 0.0, got 0.0"),
+    (["evaluate", "straight", "--episodes", "0"],
+     "crowdnav-mif evaluate: error: --episodes must be >= 1, got 0"),
+    (["evaluate", "mpc", "--predictor", "nosuch"],
+     "crowdnav-mif evaluate: error: --predictor: unknown name 'nosuch' (known: none, cv, ilm, "
+     "ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle)"),
+    (["demo", "--episodes", "0"],
+     "crowdnav-mif demo: error: --episodes must be >= 1, got 0"),
+    (["render-episode", "--every", "0"],
+     "crowdnav-mif render-episode: error: --every must be >= 1, got 0"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_arguments_fail_in_the_parent_with_one_line(argv, message, capsys, tmp_path,
+                                                       monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 1
+    out, err = capsys.readouterr()
+    assert err.strip() == message
+    assert list(tmp_path.iterdir()) == []  # nothing ran, nothing was written
+
+
+def test_a_misspelt_set_key_is_one_line(capsys, tmp_path):
+    assert main(["train", "ppo_cv", "--set", "env.densty=3", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    assert err.startswith("crowdnav-mif train: error: unknown key 'densty' in agent config env "
+                          "(known keys: action_type, data, days, density,")
+    assert list(tmp_path.iterdir()) == []

@@ -25,7 +25,6 @@ Cell keys::
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -354,7 +353,7 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
     (per cell), ``episodes.csv`` (per episode), ``results.json``, ``rates.png``,
     ``trajectories.png``.
     """
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table, write_csv
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -366,13 +365,13 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
     paths["markdown"].write_text(
         markdown_table(markdown_rows(pooled)) + "\n\nAll cells of a density saw the same "
         f"episodes (seeds, starts, goals): {'yes' if same else 'NO'}.\n", encoding="utf-8")
-    _write_csv(paths["pooled_csv"], [
+    write_csv(paths["pooled_csv"], [
         {**r, "train_seeds": " ".join(map(str, r["train_seeds"])),
          "train_densities": " ".join(map(str, r["train_densities"])),
          "success_by_seed": " ".join(map(str, r["success_by_seed"]))} for r in pooled])
-    _write_csv(paths["cells_csv"], [{**_cell_id(res), **res["summary"],
+    write_csv(paths["cells_csv"], [{**_cell_id(res), **res["summary"],
                                      "wall_s": res["wall_s"]} for res in results])
-    _write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
+    write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
                                        for rec in res["records"]])
     paths["json"].write_text(json.dumps(
         {"pooled": pooled, "cells": [{**_cell_id(r), **r["summary"]} for r in results],
@@ -391,13 +390,3 @@ def _cell_id(res: Mapping[str, Any]) -> dict[str, Any]:
     return {"policy": c["label"], "observation": c["observation"], "density": c["density"],
             "train_seed": c["train_seed"], "train_density": c.get("train_density"),
             "model": c["model"] or ""}
-
-
-def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)

@@ -80,7 +80,7 @@ def run_demo(
     Returns:
         ``{"rows": pooled rows, "table": markdown, "gif": path or None, "policies": [...]}``.
     """
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

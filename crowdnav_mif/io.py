@@ -1,4 +1,4 @@
-"""Small I/O helpers: atomic writes, stable hashing."""
+"""Small I/O helpers: atomic writes, stable hashing, markdown tables and CSV files."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -75,3 +75,39 @@ def git_revision(root: str | os.PathLike[str] | None = None, short: int | None =
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"{sha}-dirty" if dirty else sha
+
+
+def markdown_table(rows: list[dict[str, Any]], floatfmt: str = ".3f") -> str:
+    """Render a list of dicts (same keys) as a GitHub markdown table."""
+    if not rows:
+        return "(no rows)"
+    keys = list(rows[0])
+
+    def fmt(v: Any) -> str:
+        return format(v, floatfmt) if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(keys) + " |", "|" + "|".join("---" for _ in keys) + "|"]
+    lines += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -> Path:
+    """Write dicts as a CSV file (columns: every key, in order of first appearance).
+
+    Written atomically (temp file + ``os.replace``); no rows give an empty file. Returns
+    the path.
+    """
+    import csv
+    import io
+
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO(newline="")
+    if keys:
+        w = csv.DictWriter(buf, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    with atomic_write(path, "w") as fh:
+        fh.write(buf.getvalue())
+    return Path(path)

@@ -68,7 +68,7 @@ def main() -> None:
             row[label] = 100 * run.acc.mean((name, "iea", key), metric)
         row["predictor s"] = run.seconds[name]
         rows.append(row)
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     md = (f"{args.split} split, first {args.tracks} tracks: {run.n_tracks} with a window, "
           f"{run.n_windows} windows; {time.time() - t0:.0f} s wall\n\n{markdown_table(rows)}\n")

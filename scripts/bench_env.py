@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         json.dump(out, sys.stdout, indent=2)
         print()
         return 0
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     print(markdown_table(out["rows"], floatfmt=".1f"))
     if out["wlstm_stand_in"]:

@@ -237,7 +237,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_mif.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     add_speedups(doc["speed"])
     md = "## Speed\n\n" + (markdown_table(doc["speed"], ".2f") if doc["speed"] else "(skipped)")

@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         json.dump(out, sys.stdout, indent=2)
         print()
         return 0
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     print(markdown_table(rows, floatfmt=".3g"))
     print("load average (1, 5, 15 min) at the end:", out["load_average_1_5_15"])

@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crowdnav_mif.cli.common import markdown_table
 from crowdnav_mif.data import load_dataset
 from crowdnav_mif.data.splits import project_split
 from crowdnav_mif.evaluation.windows import WindowSpec
 from crowdnav_mif.forum import REGION_CENTRES, sample_in_regions
+from crowdnav_mif.io import markdown_table
 from crowdnav_mif.predictors import make_predictor
 from crowdnav_mif.predictors.goal_stats import GoalStats
 from crowdnav_mif.predictors.ilm import ILMModel, time_to_go

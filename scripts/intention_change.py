@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crowdnav_mif.cli.common import markdown_table
 from crowdnav_mif.data.types import DT
 from crowdnav_mif.evaluation import intention_change as ic
+from crowdnav_mif.io import markdown_table
 from crowdnav_mif.predictors import make_predictor
 
 

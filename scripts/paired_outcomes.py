@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(table, indent=2))
         return 0
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table
 
     print(markdown_table([{k: (json.dumps(v) if isinstance(v, dict) else v)
                            for k, v in r.items()} for r in table]))

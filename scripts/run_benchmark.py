@@ -38,7 +38,7 @@ from agents.config import load_agent_config, run_name
 from agents.plots import plot_curves
 from agents.pool import worker_pool
 from agents.train import judge_convergence, read_curve, train
-from crowdnav_mif.cli.common import markdown_table
+from crowdnav_mif.io import markdown_table
 
 SETUP_CONFIG = {"none": "ppo_none", "cv": "ppo_cv", "mif-ilm": "ppo_mif_ilm",
                 "mif-wlstm": "ppo_mif_wlstm", "oracle": "ppo_oracle"}

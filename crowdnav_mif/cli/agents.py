@@ -158,9 +158,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         rows = [r.as_row() for r in recs]
     summary = summarize(rows)
     if args.csv:
-        from agents.benchmark import _write_csv
+        from crowdnav_mif.io import write_csv
 
-        _write_csv(Path(args.csv), rows)
+        write_csv(args.csv, rows)
     if args.json:
         emit_json({"model": args.model, "git_revision": meta.get("git_revision"),
                    "seed": meta.get("seed"), "data_source": meta.get("eval_data_source"),

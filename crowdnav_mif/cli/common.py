@@ -1,4 +1,8 @@
-"""Shared CLI plumbing: errors, JSON output, common flags."""
+"""Shared CLI plumbing: errors, JSON output, common flags, argument checks.
+
+Tables and CSV files are the library's (:mod:`crowdnav_mif.io`); ``markdown_table`` is
+re-exported here for the command modules.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,8 @@ import json
 import sys
 from collections.abc import Iterable
 from typing import Any
+
+from crowdnav_mif.io import markdown_table  # noqa: F401  (re-exported for the commands)
 
 
 class CLIError(Exception):
@@ -72,17 +78,3 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return str(obj)
-
-
-def markdown_table(rows: list[dict[str, Any]], floatfmt: str = ".3f") -> str:
-    """Render a list of dicts (same keys) as a GitHub markdown table."""
-    if not rows:
-        return "(no rows)"
-    keys = list(rows[0])
-
-    def fmt(v: Any) -> str:
-        return format(v, floatfmt) if isinstance(v, float) else str(v)
-
-    lines = ["| " + " | ".join(keys) + " |", "|" + "|".join("---" for _ in keys) + "|"]
-    lines += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
-    return "\n".join(lines)

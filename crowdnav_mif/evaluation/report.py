@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from crowdnav_mif.cli.common import markdown_table
 from crowdnav_mif.evaluation.windows import FilterRun
+from crowdnav_mif.io import markdown_table
+from crowdnav_mif.io import write_csv as _write_csv
 
 #: Table II of the paper: ID -> (tau, IMM, NTI, IEA %, NLL, min AOE, min FOE, mean AOE,
 #: mean FOE); IEA is N/A (None) for NTI = 34.
@@ -138,14 +138,8 @@ def table_iii_with_paper(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Rows (same keys) to CSV."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as f:
-        if not rows:
-            return
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    """Rows to CSV (:func:`crowdnav_mif.io.write_csv`)."""
+    _write_csv(path, rows)
 
 
 def write_markdown(path: Path, sections: list[tuple[str, str, list[dict[str, Any]]]]) -> str:

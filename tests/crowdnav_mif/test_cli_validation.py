@@ -59,3 +59,24 @@ def test_a_misspelt_set_key_is_one_line(capsys, tmp_path):
     assert err.startswith("crowdnav-mif train: error: unknown key 'densty' in agent config env "
                           "(known keys: action_type, data, days, density,")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_library_modules_never_import_the_cli():
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    bad = [str(p.relative_to(root)) for d in ("agents", "envs", "crowdnav_mif")
+           for p in (root / d).rglob("*.py")
+           if "cli" not in p.relative_to(root).parts[:2] and p.name != "__main__.py"
+           and re.search(r"^\s*(from|import) crowdnav_mif\.cli", p.read_text(), re.M)]
+    assert bad == []
+
+
+def test_write_csv_and_markdown_table(tmp_path):
+    from crowdnav_mif.io import markdown_table, write_csv
+
+    path = write_csv(tmp_path / "a.csv", [{"a": 1}, {"a": 2, "b": 0.5}])
+    assert path.read_text().splitlines() == ["a,b", "1,", "2,0.5"]
+    assert write_csv(tmp_path / "e.csv", []).read_text() == ""
+    assert markdown_table([{"x": 1.23456}]) == "| x |\n|---|\n| 1.235 |"

@@ -138,13 +138,15 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     """Evaluate one cell; a pure function of ``cell`` (JSON-able in, JSON-able out).
 
     Returns:
-        ``{"cell", "summary" (flat rates/means with CI bounds), "records" (per episode),
-        "trajectories" (robot and pedestrian positions of the first episodes), "wall_s"}``.
+        ``{"cell", "data" (the crowd: data_source, resolved data_dir, data_digest),
+        "summary" (flat rates/means with CI bounds), "records" (per episode, each with the
+        same data fields), "trajectories" (robot and pedestrian positions of the first
+        episodes), "wall_s"}``.
     """
     import torch
 
     from agents.evaluate import episode_seeds
-    from agents.rollout import run_episodes
+    from agents.rollout import crowd_provenance, run_episodes
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -154,6 +156,7 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
         eps = cell["episodes"]
         recs = run_episodes(env, setup.policy, episode_seeds(eps["n"], eps["start"]),
                             record_trajectories=int(cell.get("record_trajectories", 0)))
+        data = crowd_provenance(env)
     finally:
         env.close()
     rows = [r.as_row() for r in recs]
@@ -162,8 +165,8 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
          "pedestrians": [p.tolist() for p in r.pedestrians or []]}
         for r in recs if r.trajectory is not None
     ]
-    return {"cell": dict(cell), "summary": summary_row(summarize(rows)), "records": rows,
-            "trajectories": trajs, "wall_s": time.perf_counter() - t0}
+    return {"cell": dict(cell), "data": data, "summary": summary_row(summarize(rows)),
+            "records": rows, "trajectories": trajs, "wall_s": time.perf_counter() - t0}
 
 
 def cell_key(cell: Mapping[str, Any]) -> str:
@@ -389,4 +392,4 @@ def _cell_id(res: Mapping[str, Any]) -> dict[str, Any]:
     c = res["cell"]
     return {"policy": c["label"], "observation": c["observation"], "density": c["density"],
             "train_seed": c["train_seed"], "train_density": c.get("train_density"),
-            "model": c["model"] or ""}
+            "model": c["model"] or "", **res.get("data", {})}

@@ -156,6 +156,8 @@ class EpisodeRecord:
         at_fault, fault_reason, contact_*: who caused a collision and the rule's inputs
             (envs.attribution; False, "" and NaN without a collision or when the env
             does not report them).
+        data_source, data_dir, data_digest: the crowd the episode ran on
+            (:func:`crowd_provenance`; empty for envs without a replayed crowd).
         trajectory: robot positions (steps + 1, 2) [m] when recorded, else None.
         pedestrians: pedestrian positions per step, a list of (n_t, 2) arrays [m], when
             recorded, else None.
@@ -187,6 +189,9 @@ class EpisodeRecord:
     contact_closing_speed: float = math.nan
     contact_rel_vx: float = math.nan
     contact_rel_vy: float = math.nan
+    data_source: str = ""
+    data_dir: str = ""
+    data_digest: str = ""
     trajectory: np.ndarray | None = field(default=None, repr=False)
     pedestrians: list[np.ndarray] | None = field(default=None, repr=False)
     frames: list[np.ndarray] | None = field(default=None, repr=False)
@@ -255,10 +260,46 @@ def run_episode(
         **{k: float(vals[k]) for k in END_KEYS[3:]},
         steps=steps, reward_sum=total, start_x=float(start[0]), start_y=float(start[1]),
         goal_x=float(goal[0]), goal_y=float(goal[1]), **_fault_fields(info),
+        **crowd_provenance(env),
         trajectory=np.stack([r for r, _ in snaps]) if have else None,
         pedestrians=[p for _, p in snaps] if have else None,
         frames=frames,
     )
+
+
+def crowd_provenance(env: gym.Env) -> dict[str, str]:
+    """Which crowd ``env`` replays: ``data_source``, ``data_dir``, ``data_digest``.
+
+    ``data_source`` is the env's (``"edinburgh"`` | ``"synthetic"``), ``data_dir`` the
+    resolved absolute data directory of a real-data crowd (empty for the synthetic one),
+    ``data_digest`` a SHA-256 over every replayed day's tracks (ids, start steps and
+    positions: :func:`envs.cache_store.day_digest`), so two runs can tell whether they saw
+    the same data. Empty strings for an env without a replayed crowd. Computed once per
+    crowd.
+    """
+    u = env.unwrapped
+    crowd = getattr(u, "crowd_source", None)
+    source = getattr(u, "data_source", None)
+    if crowd is None or source is None or not hasattr(crowd, "days"):
+        return {"data_source": str(source or ""), "data_dir": "", "data_digest": ""}
+    cached = getattr(crowd, "_provenance", None)
+    if cached is None:
+        import hashlib
+
+        from envs.cache_store import day_digest
+
+        h = hashlib.sha256()
+        for day in crowd.days:
+            h.update(day_digest(day).encode())
+        data_dir = ""
+        if source == "edinburgh":
+            from crowdnav_mif.paths import resolve_data_dir
+
+            data_dir = str(Path(resolve_data_dir(u.config.get("data"))).resolve())
+        cached = {"data_source": str(source), "data_dir": data_dir,
+                  "data_digest": h.hexdigest()}
+        crowd._provenance = cached
+    return dict(cached)
 
 
 def _fault_fields(info: Mapping[str, Any]) -> dict[str, Any]:

@@ -35,7 +35,12 @@ def _same(a: dict, b: dict) -> None:
 
 def test_baseline_records_agree_between_benchmark_and_recording(tmp_path, synthetic):
     cell = baseline_cell("straight", 1, 2, env=SYNTH)
-    bench = run_cell(cell)["records"]
+    res = run_cell(cell)
+    bench = res["records"]
+    # self-describing: the crowd travels in the cell result and in every record
+    assert res["data"]["data_source"] == "synthetic" and res["data"]["data_dir"] == ""
+    assert len(res["data"]["data_digest"]) == 64
+    assert all({k: r[k] for k in res["data"]} == res["data"] for r in bench)
     setup = policy_setup("straight", cell["env"])
     for row in bench:
         rec, doc = record_episode(tmp_path / f"ep{row['seed']}.gif", setup, seed=row["seed"])
@@ -72,7 +77,10 @@ def test_shipped_policy_same_record_in_every_caller(data_dir, tmp_path, monkeypa
     model = POLICIES / "ppo_none-d3.zip"  # goal frame: the option a raw gym.make misses
     seed = 1
     (ev,), _ = evaluate_model(model, n_episodes=1, seed_start=seed)
-    (cell,) = run_cell(model_cell(model, 1, seed_start=seed))["records"]
+    res = run_cell(model_cell(model, 1, seed_start=seed))
+    (cell,) = res["records"]
+    assert res["data"]["data_source"] == "edinburgh" == cell["data_source"]
+    assert res["data"]["data_dir"] == str(Path(data_dir).resolve()) == cell["data_dir"]
     rec, doc = record_episode(tmp_path / "ep.gif", load_policy(model), seed=seed)
     _same(ev.as_row(), cell)
     _same(rec.as_row(), cell)

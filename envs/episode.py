@@ -241,7 +241,7 @@ def make_forecast_source(
 
 
 class EpisodeStats:
-    """Accumulates the episode-end metrics of CONTRACTS.md."""
+    """Accumulates the episode-end metrics of docs/env.md."""
 
     def __init__(self, start: np.ndarray) -> None:
         self.path: list[tuple[float, float]] = [(float(start[0]), float(start[1]))]

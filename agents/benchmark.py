@@ -30,12 +30,11 @@ import math
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
 from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
-from agents.pool import worker_pool
+from agents.pool import map_unordered
 from agents.stats import RATE_KEYS, summarize, summary_row
 
 
@@ -220,12 +219,11 @@ def run_grid(
             _store(cache_dir, results[i])
             bar.update(1)
     else:
-        with worker_pool(workers) as pool:  # Ctrl-C / SIGTERM: cancel and end the workers
-            futs = {pool.submit(run_cell, dict(cells[i])): i for i in todo}
-            for fut in as_completed(futs):
-                results[futs[fut]] = res = fut.result()
-                _store(cache_dir, res)
-                bar.update(1)
+        # Ctrl-C / SIGTERM: outstanding cells cancelled, workers ended, KeyboardInterrupt
+        for k, res in map_unordered(run_cell, [dict(cells[i]) for i in todo], workers):
+            results[todo[k]] = res
+            _store(cache_dir, res)
+            bar.update(1)
     bar.close()
     return [r for r in results if r is not None]
 

@@ -8,8 +8,13 @@
   Linux get SIGTERM from the kernel when the parent dies (``PR_SET_PDEATHSIG``), so even a
   SIGKILLed parent leaves no orphans.
 
-Inside the ``with`` block SIGTERM in the parent raises :class:`KeyboardInterrupt` like
-SIGINT does; on any exception the outstanding futures are cancelled and the workers are
+:func:`map_unordered` runs a function over items in such a pool; SIGINT / SIGTERM only set
+a flag there (never an exception inside the executor's own locks or a worker's start), and
+the loop, polling every 0.2 s, then cancels what is left, ends the workers and raises
+:class:`KeyboardInterrupt`.
+
+Inside :func:`worker_pool`'s ``with`` block SIGTERM in the parent raises
+:class:`KeyboardInterrupt` like SIGINT does; on any exception the outstanding futures are cancelled and the workers are
 terminated (then killed if they do not end within a second) before the exception goes on.
 A forecast-cache lock a terminated worker held is released by the kernel (``flock``) and
 taken over by the next process (:func:`envs.cache_store.build_lock`).
@@ -21,8 +26,8 @@ import contextlib
 import os
 import signal
 import threading
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from typing import Any
 
@@ -78,3 +83,42 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     finally:
         if main:
             signal.signal(signal.SIGTERM, old)
+
+
+def map_unordered(fn: Callable[[Any], Any], items: Sequence[Any],
+                  workers: int) -> Iterator[tuple[int, Any]]:
+    """``(index, fn(items[index]))`` in order of completion, from a :func:`worker_pool`.
+
+    Raises:
+        KeyboardInterrupt: SIGINT or SIGTERM arrived; the outstanding items were cancelled
+            and every worker ended before it is raised.
+    """
+    stop = threading.Event()
+    main = threading.current_thread() is threading.main_thread()
+    old = {}
+    if main:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, lambda signum, frame: stop.set())
+    pool = ProcessPoolExecutor(int(workers), mp_context=get_context("spawn"),
+                               initializer=worker_init, initargs=(os.getpid(),))
+    try:
+        futs = {}
+        for i, item in enumerate(items):
+            if stop.is_set():
+                break
+            futs[pool.submit(fn, item)] = i
+        pending = set(futs)
+        while pending and not stop.is_set():
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield futs[f], f.result()
+        if stop.is_set():
+            raise KeyboardInterrupt("interrupted: outstanding cells cancelled")
+    except BaseException:
+        stop_workers(pool)
+        raise
+    else:
+        pool.shutdown(wait=True)
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)

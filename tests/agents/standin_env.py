@@ -1,4 +1,4 @@
-"""A tiny stand-in for the forum env with the same contract (docs/env.md: scene(), velocity_to_action(), episode-end info).
+"""A tiny stand-in for the forum env with the same contract (docs/env.md).
 
 Robot on a 12 m x 8 m floor from the left to a goal on the right; pedestrians walk straight
 across at constant velocity. Dict observation, Box(-1, 1) holonomic action, ``scene()``,

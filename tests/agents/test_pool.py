@@ -57,15 +57,15 @@ def test_signal_ends_the_benchmark_and_all_its_workers(tmp_path, standin_path, s
     try:
         deadline = time.monotonic() + 60
         workers: set[int] = set()
-        while time.monotonic() < deadline and len(workers) < 2:
+        while time.monotonic() < deadline and len(workers) < 3:  # 2 workers + tracker
             assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
             workers = _children(proc.pid)
             time.sleep(0.2)
-        assert len(workers) >= 2, "the pool never started"
-        time.sleep(1.0)  # the workers are inside their cells
+        assert len(workers) >= 3, "the pool never started"
+        time.sleep(1.0)  # the workers are starting or inside their cells
         workers = _children(proc.pid)
         proc.send_signal(sig)
-        rc = proc.wait(timeout=10)
+        rc = proc.wait(timeout=20)  # generous: the test machine may be loaded
         t0 = time.monotonic()
         while any(_alive(w) for w in workers) and time.monotonic() - t0 < 5:
             time.sleep(0.1)

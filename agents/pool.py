@@ -14,8 +14,9 @@ the loop, polling every 0.2 s, then cancels what is left, ends the workers and r
 :class:`KeyboardInterrupt`.
 
 Inside :func:`worker_pool`'s ``with`` block SIGTERM in the parent raises
-:class:`KeyboardInterrupt` like SIGINT does; on any exception the outstanding futures are cancelled and the workers are
-terminated (then killed if they do not end within a second) before the exception goes on.
+:class:`KeyboardInterrupt` like SIGINT does; on any exception the outstanding futures are
+cancelled and the workers are terminated (then killed if they do not end within a second)
+before the exception goes on.
 A forecast-cache lock a terminated worker held is released by the kernel (``flock``) and
 taken over by the next process (:func:`envs.cache_store.build_lock`).
 """

@@ -1,13 +1,15 @@
-"""The no-training demo: shipped PPO policies vs the baselines and mpc; a GIF of PPO + MIF-WLSTM.
+"""The no-training demo: shipped PPO policies vs the baselines and mpc, and one GIF.
 
 ``run_demo(out_dir)`` loads the policies shipped in ``agents/policies/`` (SB3 zips that carry
-their configs), evaluates each with the baselines on the same few held-out episodes, writes
-``demo_comparison.md`` and a GIF of PPO + MIF-WLSTM crossing the forum, and returns a dict.
+their configs), evaluates each at the density it was trained for with the baselines and the
+``mpc`` planner on the same few held-out episodes, writes ``demo_comparison.md`` and a GIF of
+one of those episodes chosen by a stated rule (:func:`success_gif`: by default ``mpc + cv`` on
+the first seed on which it reaches the goal), and returns a dict.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -58,48 +60,117 @@ def record_gif(model_path: str | Path, path: str | Path, seed: int = 0,
             "collision": doc["info"]["collision"]}
 
 
+#: which row the GIF shows, first present wins: the planner with the best forecasts that start
+#: at once, then the shipped PPO policies by predictor
+SHOW_ORDER: tuple[str, ...] = ("mpc + cv", "PPO + mif-wlstm", "PPO + mif-ilm", "PPO + cv",
+                               "PPO + oracle", "PPO + none")
+
+
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in label.lower()).replace("___", "_")
+
+
+def success_gif(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
+                label: str | None = None) -> dict[str, Any] | None:
+    """A GIF of one episode of the table, chosen by a stated rule.
+
+    Rule: the row ``label`` (default: the first of :data:`SHOW_ORDER` in the table, else its
+    first row) on the first episode seed, in seed order, on which it reaches the goal; when
+    it succeeds on none, its first seed, and the rule says so. The episode is re-run through
+    the same cell (:func:`agents.benchmark.cell_setup`), so the GIF is the table's episode.
+
+    Returns:
+        ``{"gif", "frames", "policy", "seed", "success", "collision", "rule"}``, or None
+        without results.
+    """
+    from agents.benchmark import cell_setup
+    from agents.rollout import record_episode
+
+    labels = [r["cell"]["label"] for r in results]
+    if not labels:
+        return None
+    if label is None:
+        label = next((x for x in SHOW_ORDER if x in labels), labels[0])
+    mine = [r for r in results if r["cell"]["label"] == label]
+    recs = sorted((rec for r in mine for rec in r["records"]), key=lambda rec: rec["seed"])
+    wins = [rec["seed"] for rec in recs if rec["success"]]
+    seeds = [rec["seed"] for rec in recs]
+    span = f"test seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"test seed {seeds[0]}"
+    if wins:
+        seed = wins[0]
+        rule = (f"{label}, episode seed {seed}: the first of {span} on which it reaches the "
+                f"goal (it does on {len(wins)} of {len(seeds)})")
+    else:
+        seed = seeds[0]
+        rule = f"{label}, episode seed {seed}: it reaches the goal on none of {span}"
+    rec, doc = record_episode(Path(out_dir) / f"{_slug(label)}.gif", cell_setup(mine[0]["cell"]),
+                              seed=seed)
+    table_rec = next(r for r in recs if r["seed"] == seed)
+    if bool(table_rec["success"]) != rec.success or table_rec["steps"] != rec.steps:
+        raise RuntimeError(f"the GIF's episode differs from the table's ({label}, seed {seed})")
+    return {"gif": doc["out"], "frames": doc["frames"], "policy": label, "seed": int(seed),
+            "success": rec.success, "collision": rec.collision, "rule": rule}
+
+
 def run_demo(
     out_dir: str | Path = "demo_out", episodes: int = 20, density: int = 3,
     baselines: Sequence[str] = ("stay", "straight", "orca"), workers: int = 2, gif: bool = True,
-    policy_dir: str | Path = POLICY_DIR, planners: Sequence[str] = ("cv",),
+    policy_dir: str | Path | None = POLICY_DIR, planners: Sequence[str] = ("cv",),
+    show: str | None = None,
 ) -> dict[str, Any]:
     """Compare the shipped policies and the baselines on the same held-out episodes.
 
     Args:
-        out_dir: where ``demo_comparison.md`` and the GIF (``ppo_mif_wlstm.gif``, or of the
-            next available setup: mif-ilm, cv, oracle, none) go.
+        out_dir: where ``demo_comparison.md`` and the GIF go.
         episodes: episodes per policy (episode seeds 0 ... episodes - 1, split "test").
-        density: crowd density; shipped policies trained at other densities are skipped.
+        density: crowd density; shipped policies trained at other densities are skipped
+            (each is evaluated at the density it was trained for).
         baselines: baseline names to include.
         workers: processes for the evaluation.
-        gif: also record the GIF (episode seed 0).
-        policy_dir: folder of shipped policies.
+        gif: also record the GIF (:func:`success_gif`: a successful episode of the table,
+            chosen by the rule it returns).
+        policy_dir: folder of shipped policies (None: none). Policies trained on the
+            Edinburgh days are skipped, with a note, when no data directory is configured.
         planners: predictors whose forecasts the ``mpc`` planner reads, one row each (online
             forecasts: no cache build).
+        show: the row the GIF shows (default: see :func:`success_gif`).
 
     Returns:
-        ``{"rows": pooled rows, "table": markdown, "gif": path or None, "policies": [...]}``.
+        ``{"rows": pooled rows, "table": markdown, "gif": dict or None, "policies": [...],
+        "notes": [...]}``.
     """
+    from agents.rollout import require_training_data
     from crowdnav_mif.io import markdown_table
+    from crowdnav_mif.paths import DataNotFoundError
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    models = [m for m in shipped_policies(policy_dir)
-              if model_cell(m, 1)["density"] == int(density)]
+    notes: list[str] = []
+    models = []
+    for m in shipped_policies(policy_dir) if policy_dir is not None else []:
+        c = model_cell(m, 1)
+        if c["density"] != int(density):
+            continue
+        try:
+            from agents.artifact import read_metadata
+
+            require_training_data(m, read_metadata(m), c["env"])
+        except DataNotFoundError:
+            notes.append(f"skipped {m.name}: trained on the Edinburgh days, and no data "
+                         "directory is configured")
+            continue
+        models.append(m)
     cells = [baseline_cell(b, density, episodes) for b in baselines]
     online = {"observation": {"forecast_mode": "online"}}
     cells += [planner_cell(p, density, episodes, env=online) for p in planners]
     cells += [model_cell(m, episodes) for m in models]
-    rows = pooled_rows(run_grid(cells, workers, progress=False))
+    results = run_grid(cells, workers, progress=False)
+    rows = pooled_rows(results)
     table = markdown_table(markdown_rows(rows))
+    gif_info = success_gif(results, out, show) if gif else None
+    shown = f"\n\nGIF: {gif_info['rule']}.\n" if gif_info else "\n"
     (out / "demo_comparison.md").write_text(
         f"Held-out pedestrians, density x{density}, {episodes} episodes per row "
-        "(the same episodes for every row):\n\n" + table + "\n", encoding="utf-8")
-    gif_info = None
-    by_obs = {model_cell(m, 1)["observation"]: m for m in reversed(models)}
-    pick = next((o for o in ("mif-wlstm", "mif-ilm", "cv", "oracle", "none") if o in by_obs),
-                None)
-    if gif and pick is not None:  # PPO + MIF-WLSTM when shipped, else the next forecast setup
-        name = f"ppo_{pick.replace('-', '_')}.gif"
-        gif_info = {**record_gif(by_obs[pick], out / name, seed=0), "observation": pick}
-    return {"rows": rows, "table": table, "gif": gif_info, "policies": [str(m) for m in models]}
+        "(the same episodes for every row):\n\n" + table + shown, encoding="utf-8")
+    return {"rows": rows, "table": table, "gif": gif_info, "policies": [str(m) for m in models],
+            "notes": notes}

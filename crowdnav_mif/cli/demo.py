@@ -3,11 +3,11 @@
 1. The forum crowd: the real Edinburgh days when a data directory is configured
    (``--data`` / ``$CROWDNAV_MIF_DATA``), else the seeded synthetic forum crowd; prints the
    data summary table and writes ``trajectories.png``.
-2. An environment episode (the shipped PPO policy with the richest predictor: MIF-WLSTM,
-   else MIF-ILM, else CV; the straight-to-goal baseline when none is shipped) written as
-   ``episode.gif``.
-3. A small comparison of the shipped policies and the baselines on the same held-out
-   episodes (no training).
+2. A small comparison of the shipped PPO policies (each at the density it was trained for;
+   skipped without the real data they were trained on), the baselines and the ``mpc``
+   planner with CV forecasts on the same held-out episodes (no training).
+3. A GIF of one of those episodes, chosen by the rule it prints: ``mpc + cv`` on the first
+   episode seed on which it reaches the goal.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=10,
                    help="held-out episodes per policy in the comparison (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic crowd / episode")
-    p.add_argument("--skip-comparison", action="store_true", help="only data + one episode")
+    p.add_argument("--skip-comparison", action="store_true",
+                   help="only the data and the mpc + cv row with its GIF")
     p.set_defaults(func=run)
 
 
@@ -52,14 +53,19 @@ def run(args: argparse.Namespace) -> int:
     """Run the demo; returns the exit code."""
     check_number("--episodes", args.episodes, 1)
     check_number("--seed", args.seed, 0)
+    if args.data:  # the env (and the pool's workers) read the data directory from here
+        import os
+
+        from crowdnav_mif.paths import DATA_ENV
+
+        os.environ[DATA_ENV] = str(Path(args.data).resolve())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     quiet = bool(args.json)
     doc: dict[str, Any] = {"out": str(out)}
     doc["data"] = _data_step(args, out, quiet)
-    doc["episode"] = _episode_step(args, out, quiet)
-    if not args.skip_comparison:
-        doc["comparison"] = _comparison_step(args, out, quiet)
+    doc["comparison"] = _comparison_step(args, out, quiet)
+    doc["episode"] = doc["comparison"]["gif"]
     if quiet:
         emit_json(doc)
     return 0
@@ -83,35 +89,22 @@ def _data_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, An
     return {"source": ds.source, "rows": rows, "plot": str(png)}
 
 
-def _episode_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, Any]:
-    from agents.demo import record_gif, shipped_policies
-
-    _say("\n== 2. one episode", quiet)
-    # PPO with the richest shipped predictor: MIF-WLSTM, else MIF-ILM, else CV
-    shipped = shipped_policies()
-    policies = [p for key in ("mif_wlstm", "mif_ilm", "cv") for p in shipped if key in p.stem]
-    if policies:
-        info = record_gif(policies[0], out / "episode.gif", seed=args.seed)
-        info["policy"] = str(policies[0])
-    else:  # no shipped policy: the straight-to-goal baseline
-        from agents.rollout import policy_setup, record_episode
-
-        _, rec = record_episode(out / "episode.gif", policy_setup(
-            "straight", {"observation": {"predictor": "cv"}}), seed=args.seed)
-        end = rec["info"]
-        info = {"gif": rec["out"], "frames": rec["frames"], "policy": "straight",
-                "success": bool(end.get("success")), "collision": bool(end.get("collision"))}
-    _say(f"wrote {info.get('gif', out / 'episode.gif')} — policy {info['policy']}, "
-         f"success={info.get('success')}, collision={info.get('collision')}", quiet)
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in info.items()}
-
-
 def _comparison_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, Any]:
     from agents.demo import run_demo
 
-    _say("\n== 3. shipped policies vs baselines (same held-out episodes, no training)", quiet)
-    res = run_demo(out, episodes=args.episodes, gif=False)
+    if args.skip_comparison:
+        _say("\n== 2. the mpc planner with CV forecasts on held-out episodes", quiet)
+        res = run_demo(out, episodes=args.episodes, baselines=(), policy_dir=None)
+    else:
+        _say("\n== 2. shipped policies (at their training density) vs baselines and the mpc "
+             "planner (same held-out episodes, no training)", quiet)
+        res = run_demo(out, episodes=args.episodes)
     _say(res["table"], quiet)
-    if not res["policies"]:
-        print("note: no shipped PPO policies found in agents/policies/", file=sys.stderr)
-    return {"table": res["table"], "policies": res["policies"]}
+    for n in res["notes"]:
+        print(f"note: {n}", file=sys.stderr)
+    g = res["gif"]
+    if g is not None:
+        _say(f"\n== 3. one of those episodes\nwrote {g['gif']} ({g['frames']} frames): "
+             f"{g['rule']}", quiet)
+    return {"table": res["table"], "policies": res["policies"], "gif": g,
+            "notes": res["notes"]}

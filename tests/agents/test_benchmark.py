@@ -105,6 +105,31 @@ def test_demo_compares_shipped_policies_and_records_a_gif(tiny_models, standin_p
     assert (tmp_path / "demo" / "demo_comparison.md").is_file()
     assert doc["gif"]["frames"] >= 2
     assert (tmp_path / "demo" / "ppo_mif_wlstm.gif").stat().st_size > 100
+    # the rule: the shown row's first successful seed of the table's episodes
+    g = doc["gif"]
+    assert g["policy"] == "PPO + mif-wlstm"
+    from agents.benchmark import model_cell, run_cell
+
+    model = next(m for m in shipped_policies(ship)
+                 if model_cell(m, 1)["observation"] == "mif-wlstm")
+    recs = run_cell(model_cell(model, 2))["records"]
+    wins = [r["seed"] for r in recs if r["success"]]
+    assert g["seed"] == (wins[0] if wins else 0) and g["success"] == bool(wins)
+    assert f"episode seed {g['seed']}" in g["rule"]
+    assert g["rule"] in (tmp_path / "demo" / "demo_comparison.md").read_text()
+
+
+def test_demo_shows_the_planner_first_by_its_rule(tiny_models, standin_path, tmp_path):
+    from agents.demo import run_demo
+
+    doc = run_demo(tmp_path, episodes=3, density=2, baselines=("straight", "stay"),
+                   workers=1, policy_dir=None, planners=())
+    assert doc["gif"]["policy"] == "straight"  # no planner or PPO row: the first row
+    doc = run_demo(tmp_path, episodes=3, density=2, baselines=("straight", "stay"),
+                   workers=1, policy_dir=None, planners=(), show="stay")
+    assert doc["gif"]["success"] is False
+    assert doc["gif"]["rule"] == ("stay, episode seed 0: it reaches the goal on none of test "
+                                  "seeds 0-2")
 
 
 def read_name(model):

@@ -64,6 +64,7 @@ def _same_info(a: dict, b: dict) -> bool:
     if a.keys() != b.keys():
         return False
     return all(_same_info(a[k], b[k]) if isinstance(a[k], dict)
+               else a[k] == b[k] if isinstance(a[k], str)
                else np.array_equal(a[k], b[k], equal_nan=True) for k in a)
 
 

@@ -68,6 +68,13 @@ class Scene:
     time: float
 
 
+#: the env's synthetic crowd, calibrated to the 13 real days (scripts/calibrate_synthetic.py):
+#: arrivals 0.07/s (the library default 0.6/s gives ~6 present, the real days ~0.8) and
+#: preferred speeds N(1.45, 0.4) in [0.5, 2.1] m/s (real per-track medians 0.78-1.78 m/s)
+SYNTHETIC_CROWD: dict[str, Any] = {"arrival_rate": 0.07, "speed_mean": 1.45, "speed_std": 0.4,
+                                   "speed_range": [0.5, 2.1]}
+
+
 class CrowdNavForumEnv(gym.Env):
     """A robot crosses the Edinburgh Informatics Forum among replayed pedestrians.
 
@@ -201,7 +208,9 @@ class CrowdNavForumEnv(gym.Env):
             "test_days": None,  # by-day: the test days (None: every 5th day)
             "density": 1,  # overlaid time windows (x1, x2, x3, ...)
             "min_peds": 1,  # pedestrians present at the start of each window
-            "synthetic": {"seed": 0, "duration_s": 600.0, "config": {}},  # generate_day args
+            # generate_day args; config calibrated to the real days (docs/synthetic.md,
+            # "Calibration"): ~0.8 present per frame, per-track median speed 0.85-1.83 m/s
+            "synthetic": {"seed": 0, "duration_s": 3600.0, "config": dict(SYNTHETIC_CROWD)},
             "dt": DT,  # [s] physics step (the data's)
             "frame_skip": 2,  # physics steps per action
             "action_type": "holonomic",  # "holonomic" (vx, vy) | "unicycle" (v, w)

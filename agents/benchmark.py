@@ -25,19 +25,16 @@ Cell keys::
 
 from __future__ import annotations
 
-import contextlib
-import csv
 import json
 import math
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
+from agents.pool import map_unordered
 from agents.stats import RATE_KEYS, summarize, summary_row
 
 
@@ -123,37 +120,42 @@ def model_cell(
     }
 
 
-def _policy_for(cell: Mapping[str, Any]) -> Any:
+def cell_setup(cell: Mapping[str, Any]) -> Any:
+    """The cell's policy and env as an :class:`agents.rollout.PolicySetup`."""
+    from agents.rollout import PolicySetup, load_policy, policy_setup, require_training_data
+
     if cell["policy"] == "ppo":
-        from agents.artifact import load_model
-        from agents.evaluate import SB3Policy
-
-        model, _ = load_model(cell["model"])
-        return SB3Policy(model, name=cell["label"])
-    from agents.baselines import make_baseline
-
-    return make_baseline(cell["policy"], **cell.get("policy_kwargs", {}))
+        loaded = load_policy(cell["model"], name=cell["label"], check_data=False)
+        require_training_data(cell["model"], loaded.meta, cell["env"])
+        return PolicySetup(loaded.policy, cell["env_id"], dict(cell["env"]),
+                           dict(cell.get("obs_options", {})), loaded.meta)
+    return policy_setup(cell["policy"], cell["env"], cell["env_id"],
+                        **cell.get("policy_kwargs", {}))
 
 
 def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
     """Evaluate one cell; a pure function of ``cell`` (JSON-able in, JSON-able out).
 
     Returns:
-        ``{"cell", "summary" (flat rates/means with CI bounds), "records" (per episode),
-        "trajectories" (robot and pedestrian positions of the first episodes), "wall_s"}``.
+        ``{"cell", "data" (the crowd: data_source, resolved data_dir, data_digest),
+        "summary" (flat rates/means with CI bounds), "records" (per episode, each with the
+        same data fields), "trajectories" (robot and pedestrian positions of the first
+        episodes), "wall_s"}``.
     """
     import torch
 
-    from agents.evaluate import episode_seeds, run_episodes
-    from agents.train import make_env
+    from agents.evaluate import episode_seeds
+    from agents.rollout import crowd_provenance, run_episodes
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    env = make_env(cell["env_id"], cell["env"], **cell.get("obs_options", {}))
+    setup = cell_setup(cell)
+    env = setup.make_env()
     try:
         eps = cell["episodes"]
-        recs = run_episodes(env, _policy_for(cell), episode_seeds(eps["n"], eps["start"]),
+        recs = run_episodes(env, setup.policy, episode_seeds(eps["n"], eps["start"]),
                             record_trajectories=int(cell.get("record_trajectories", 0)))
+        data = crowd_provenance(env)
     finally:
         env.close()
     rows = [r.as_row() for r in recs]
@@ -162,8 +164,8 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
          "pedestrians": [p.tolist() for p in r.pedestrians or []]}
         for r in recs if r.trajectory is not None
     ]
-    return {"cell": dict(cell), "summary": summary_row(summarize(rows)), "records": rows,
-            "trajectories": trajs, "wall_s": time.perf_counter() - t0}
+    return {"cell": dict(cell), "data": data, "summary": summary_row(summarize(rows)),
+            "records": rows, "trajectories": trajs, "wall_s": time.perf_counter() - t0}
 
 
 def cell_key(cell: Mapping[str, Any]) -> str:
@@ -217,26 +219,13 @@ def run_grid(
             _store(cache_dir, results[i])
             bar.update(1)
     else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                 initializer=own_session) as pool:
-            futs = {pool.submit(run_cell, dict(cells[i])): i for i in todo}
-            for fut in as_completed(futs):
-                results[futs[fut]] = res = fut.result()
-                _store(cache_dir, res)
-                bar.update(1)
+        # Ctrl-C / SIGTERM: outstanding cells cancelled, workers ended, KeyboardInterrupt
+        for k, res in map_unordered(run_cell, [dict(cells[i]) for i in todo], workers):
+            results[todo[k]] = res
+            _store(cache_dir, res)
+            bar.update(1)
     bar.close()
     return [r for r in results if r is not None]
-
-
-def own_session() -> None:
-    """Pool-worker initializer: start a new session.
-
-    With the kernel's autogroup scheduler, CPU time is shared between sessions, so workers
-    of one pool would otherwise split a single share between them; in their own sessions
-    they get the same per-process share as any separately started job.
-    """
-    with contextlib.suppress(OSError):
-        os.setsid()
 
 
 def _bar(n: int, on: bool) -> Any:
@@ -365,7 +354,7 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
     (per cell), ``episodes.csv`` (per episode), ``results.json``, ``rates.png``,
     ``trajectories.png``.
     """
-    from crowdnav_mif.cli.common import markdown_table
+    from crowdnav_mif.io import markdown_table, write_csv
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -377,13 +366,13 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
     paths["markdown"].write_text(
         markdown_table(markdown_rows(pooled)) + "\n\nAll cells of a density saw the same "
         f"episodes (seeds, starts, goals): {'yes' if same else 'NO'}.\n", encoding="utf-8")
-    _write_csv(paths["pooled_csv"], [
+    write_csv(paths["pooled_csv"], [
         {**r, "train_seeds": " ".join(map(str, r["train_seeds"])),
          "train_densities": " ".join(map(str, r["train_densities"])),
          "success_by_seed": " ".join(map(str, r["success_by_seed"]))} for r in pooled])
-    _write_csv(paths["cells_csv"], [{**_cell_id(res), **res["summary"],
+    write_csv(paths["cells_csv"], [{**_cell_id(res), **res["summary"],
                                      "wall_s": res["wall_s"]} for res in results])
-    _write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
+    write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
                                        for rec in res["records"]])
     paths["json"].write_text(json.dumps(
         {"pooled": pooled, "cells": [{**_cell_id(r), **r["summary"]} for r in results],
@@ -401,14 +390,4 @@ def _cell_id(res: Mapping[str, Any]) -> dict[str, Any]:
     c = res["cell"]
     return {"policy": c["label"], "observation": c["observation"], "density": c["density"],
             "train_seed": c["train_seed"], "train_density": c.get("train_density"),
-            "model": c["model"] or ""}
-
-
-def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+            "model": c["model"] or "", **res.get("data", {})}

@@ -67,11 +67,16 @@ def stop_workers(pool: ProcessPoolExecutor, grace_s: float = 1.0) -> None:
                 p.join(grace_s)
 
 
+def _spawn_pool(workers: int) -> ProcessPoolExecutor:
+    """Spawned workers that die with this process (see :func:`worker_init`)."""
+    return ProcessPoolExecutor(int(workers), mp_context=get_context("spawn"),
+                               initializer=worker_init, initargs=(os.getpid(),))
+
+
 @contextlib.contextmanager
 def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     """A spawn pool of ``workers`` processes that SIGINT / SIGTERM / errors shut down."""
-    pool = ProcessPoolExecutor(int(workers), mp_context=get_context("spawn"),
-                               initializer=worker_init, initargs=(os.getpid(),))
+    pool = _spawn_pool(workers)
     main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
     try:
@@ -100,8 +105,7 @@ def map_unordered(fn: Callable[[Any], Any], items: Sequence[Any],
     if main:
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, lambda signum, frame: stop.set())
-    pool = ProcessPoolExecutor(int(workers), mp_context=get_context("spawn"),
-                               initializer=worker_init, initargs=(os.getpid(),))
+    pool = _spawn_pool(workers)
     try:
         futs = {}
         for i, item in enumerate(items):

@@ -74,11 +74,8 @@ def _spawn_pool(workers: int) -> ProcessPoolExecutor:
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A spawn pool of ``workers`` processes that SIGINT / SIGTERM / errors shut down."""
-    pool = _spawn_pool(workers)
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+def _owned(pool: ProcessPoolExecutor) -> Iterator[ProcessPoolExecutor]:
+    """Shut ``pool`` down cleanly on success; end its workers at once on any exception."""
     try:
         yield pool
     except BaseException:
@@ -86,6 +83,16 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
         raise
     else:
         pool.shutdown(wait=True)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A spawn pool of ``workers`` processes that SIGINT / SIGTERM / errors shut down."""
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    try:
+        with _owned(_spawn_pool(workers)) as pool:
+            yield pool
     finally:
         if main:
             signal.signal(signal.SIGTERM, old)
@@ -105,25 +112,20 @@ def map_unordered(fn: Callable[[Any], Any], items: Sequence[Any],
     if main:
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, lambda signum, frame: stop.set())
-    pool = _spawn_pool(workers)
     try:
-        futs = {}
-        for i, item in enumerate(items):
+        with _owned(_spawn_pool(workers)) as pool:
+            futs = {}
+            for i, item in enumerate(items):
+                if stop.is_set():
+                    break
+                futs[pool.submit(fn, item)] = i
+            pending = set(futs)
+            while pending and not stop.is_set():
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield futs[f], f.result()
             if stop.is_set():
-                break
-            futs[pool.submit(fn, item)] = i
-        pending = set(futs)
-        while pending and not stop.is_set():
-            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            for f in done:
-                yield futs[f], f.result()
-        if stop.is_set():
-            raise KeyboardInterrupt("interrupted: outstanding cells cancelled")
-    except BaseException:
-        stop_workers(pool)
-        raise
-    else:
-        pool.shutdown(wait=True)
+                raise KeyboardInterrupt("interrupted: outstanding cells cancelled")
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)

@@ -15,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from byte_corruption import KINDS, corrupt_bytes
 
 
 def _rezip(data: bytes, drop: str | None = None, replace: dict[str, bytes] | None = None):
@@ -27,25 +28,10 @@ def _rezip(data: bytes, drop: str | None = None, replace: dict[str, bytes] | Non
 
 
 def _corrupt(rng: np.random.Generator, k: int, data: bytes, meta_entry: str):
-    b = bytearray(data)
     kind = k % 10
-    if kind in (0, 1):
-        for _ in range(int(rng.integers(1, 4))):
-            i = int(rng.integers(len(b)))
-            b[i] ^= 1 << int(rng.integers(8))
-        return "bit flips", bytes(b)
-    if kind == 2:
-        return "truncation", bytes(b[: int(rng.integers(len(b)))])
-    if kind == 3:
-        i = int(rng.integers(len(b) - 256))
-        b[i: i + 256] = bytes(256)
-        return "zeroed block", bytes(b)
-    if kind == 4:
-        return "appended bytes", bytes(b) + rng.integers(0, 256, 100, dtype=np.uint8).tobytes()
-    if kind == 5:
-        return "random bytes", rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
-    if kind == 6:
-        return "empty file", b""
+    if kind <= 6:
+        name = KINDS[max(kind - 1, 0)]
+        return name, corrupt_bytes(rng, name, data, block=256, n_append=100, n_random=3000)
     if kind == 7:
         with zipfile.ZipFile(io.BytesIO(data)) as zf:
             names = sorted(n for n in zf.namelist() if n != meta_entry)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from byte_corruption import KINDS, corrupt_bytes
 
 
 def make_dir(d: Path, save_checkpoint, write_model_cards, net_factory) -> None:
@@ -28,25 +29,10 @@ def make_dir(d: Path, save_checkpoint, write_model_cards, net_factory) -> None:
 
 
 def _corrupt(rng: np.random.Generator, k: int, data: bytes, d: Path, save, net_factory):
-    b = bytearray(data)
     kind = k % 8
-    if kind == 0:
-        for _ in range(int(rng.integers(1, 4))):
-            i = int(rng.integers(len(b)))
-            b[i] ^= 1 << int(rng.integers(8))
-        return "bit flips", bytes(b)
-    if kind == 1:
-        return "truncation", bytes(b[: int(rng.integers(len(b)))])
-    if kind == 2:
-        i = int(rng.integers(len(b) - 64))
-        b[i: i + 64] = bytes(64)
-        return "zeroed block", bytes(b)
-    if kind == 3:
-        return "appended bytes", bytes(b) + rng.integers(0, 256, 50, dtype=np.uint8).tobytes()
-    if kind == 4:
-        return "random bytes", rng.integers(0, 256, len(b), dtype=np.uint8).tobytes()
-    if kind == 5:
-        return "empty file", b""
+    if kind <= 5:
+        name = KINDS[kind]
+        return name, corrupt_bytes(rng, name, data, block=64, n_append=50, n_random=len(data))
     if kind == 6:
         return "another stage's file", (d / "wlstm_25.pt").read_bytes()
     torch.manual_seed(int(rng.integers(1000)))  # retrained, card not regenerated

@@ -38,6 +38,11 @@ def default_config() -> dict[str, Any]:
         "forecast_subset": {},
         # observations and actions in the robot-centred goal-aligned frame (GoalFrame)
         "goal_frame": False,
+        # add predicted closest approaches per forecast trajectory (ForecastFeatures)
+        "forecast_features": False,
+        # residual on the MPC planner (agents.residual): {scale: 0.5, planner: {...}};
+        # empty = the policy's action is the velocity itself
+        "residual": {},
         # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
         "features": {"type": "flat", "kwargs": {}},
         "ppo": {
@@ -58,7 +63,8 @@ def default_config() -> dict[str, Any]:
         "train": {
             "total_timesteps": 200_000,
             "n_envs": 2,
-            "vec_env": "subproc",  # "subproc" | "dummy"
+            "vec_env": "subproc",  # "subproc" | "dummy" | "sharded" (n_workers processes)
+            "n_workers": 2,  # processes of vec_env "sharded", each stepping n_envs / n_workers
             "torch_threads": 1,
             "progress_bar": True,
             "tensorboard": True,
@@ -169,6 +175,7 @@ _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "train.total_timesteps": (True, 0, 10**10, True),
     "train.n_envs": (True, 1, 256, True),
     "train.torch_threads": (True, 1, 256, True),
+    "train.n_workers": (True, 1, 256, True),
     "train.checkpoint_freq": (True, 0, 10**10, True),
     "train.eval_freq": (True, 0, 10**10, True),
     "train.n_eval_episodes": (True, 1, 10**5, True),
@@ -193,15 +200,15 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
             check_int(key, node, int(lo), int(hi), "an absurd value", where="agent config")
         else:
             check_real(key, node, lo, hi, lo_ok, "an absurd value", where="agent config")
-    for key in ("train.progress_bar", "train.tensorboard", "goal_frame"):
+    for key in ("train.progress_bar", "train.tensorboard", "goal_frame", "forecast_features"):
         node = cfg
         for part in key.split("."):
             node = node[part]
         if not isinstance(node, bool):
             raise ConfigError(f"agent config '{key}' must be true or false, got {node!r}")
-    if cfg["train"]["vec_env"] not in ("subproc", "dummy"):
-        raise ConfigError(f"agent config 'train.vec_env' must be 'subproc' or 'dummy', "
-                          f"got {cfg['train']['vec_env']!r}")
+    if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
+        raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
+                          f"'sharded', got {cfg['train']['vec_env']!r}")
     drop = cfg["drop_observations"]
     if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
         raise ConfigError(f"agent config 'drop_observations' must be a list of names, got {drop!r}")
@@ -251,6 +258,12 @@ def heldout_env_config(config: Mapping[str, Any], **extra: Any) -> dict[str, Any
 
 def obs_options(config: Mapping[str, Any]) -> dict[str, Any]:
     """The agent-side observation options of a config, as keyword arguments of make_env."""
-    return {"drop_observations": list(config.get("drop_observations", [])),
-            "forecast_subset": dict(config.get("forecast_subset", {})),
-            "goal_frame": bool(config.get("goal_frame", False))}
+    out: dict[str, Any] = {"drop_observations": list(config.get("drop_observations", [])),
+                           "forecast_subset": dict(config.get("forecast_subset", {})),
+                           "goal_frame": bool(config.get("goal_frame", False))}
+    # the later options only when set: benchmark cells keyed on these stay as they were
+    if config.get("forecast_features", False):
+        out["forecast_features"] = True
+    if config.get("residual", {}):
+        out["residual"] = dict(config["residual"])
+    return out

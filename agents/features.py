@@ -25,7 +25,10 @@ SLOT_KEYS: tuple[tuple[str, bool], ...] = (
     ("forecast", True),
     ("forecast_prob", False),
     ("belief", False),
+    ("forecast_approach", False),  # agents.obs_wrappers.ForecastFeatures
 )
+#: robot-level entries, in order (the first three numbers of "robot" are positions)
+ROBOT_KEYS: tuple[str, ...] = ("robot", "planner_velocity")  # the latter: agents.residual
 
 
 def _mlp(n_in: int, hidden: int, n_out: int) -> nn.Sequential:
@@ -58,7 +61,15 @@ class PedestrianSetExtractor(BaseFeaturesExtractor):
         self.pos_scale = float(pos_scale)
         slot_dim = sum(widths.values()) + 1  # + the mask bit
         self.slot_net = _mlp(slot_dim, hidden, hidden)
-        self.robot_net = _mlp(int(np.prod(sp["robot"].shape)), robot_hidden, robot_hidden)
+        self.robot_keys = [key for key in ROBOT_KEYS if key in sp]
+        self.robot_net = _mlp(sum(int(np.prod(sp[key].shape)) for key in self.robot_keys),
+                              robot_hidden, robot_hidden)
+
+    def _robot(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        robot = obs["robot"]
+        parts = [robot[:, :3] / self.pos_scale, robot[:, 3:]]  # goal dx, dy, distance scaled
+        parts += [obs[key].reshape(robot.shape[0], -1) for key in self.robot_keys[1:]]
+        return torch.cat(parts, dim=-1)
 
     def _slots(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         b = obs["pedestrians_mask"].shape[0]
@@ -80,9 +91,7 @@ class PedestrianSetExtractor(BaseFeaturesExtractor):
         count = mask.sum(dim=1).clamp(min=1.0)
         mean = h.sum(dim=1) / count
         peak = h.max(dim=1).values  # ReLU outputs >= 0, so absent zeros never win wrongly
-        robot = obs["robot"].clone()
-        robot[:, :3] = robot[:, :3] / self.pos_scale  # goal dx, dy, distance
-        return torch.cat([self.robot_net(robot), mean, peak], dim=-1)
+        return torch.cat([self.robot_net(self._robot(obs)), mean, peak], dim=-1)
 
 
 class ScaledFlatExtractor(BaseFeaturesExtractor):
@@ -147,23 +156,28 @@ class EgoAttentionExtractor(PedestrianSetExtractor):
         super().__init__(observation_space, hidden=hidden, robot_hidden=hidden,
                          pos_scale=pos_scale, use_belief=use_belief)
         self._features_dim = 2 * hidden
-        self.attn = nn.MultiheadAttention(hidden, heads, batch_first=True)
+        self.heads, self.d_head = int(heads), hidden // int(heads)
+        # scaled dot-product attention written out (one query per row): on CPU, with 6-20
+        # slots, nn.MultiheadAttention's generic path costs 2-3x more per PPO minibatch
+        self.q = nn.Linear(hidden, hidden)
+        self.kv = nn.Linear(hidden, 2 * hidden)
+        self.out = nn.Linear(hidden, hidden)
 
     def forward(self, obs: dict[str, Any]) -> torch.Tensor:
         """(batch, 2 * hidden) features."""
-        mask = obs["pedestrians_mask"].reshape(-1, self.k) > 0.5  # (B, K) present
+        b = obs["pedestrians_mask"].shape[0]
+        mask = obs["pedestrians_mask"].reshape(b, self.k) > 0.5  # (B, K) present
         slots = self.slot_net(self._slots(obs))  # (B, K, hidden)
-        robot = obs["robot"].clone()
-        robot[:, :3] = robot[:, :3] / self.pos_scale
-        q = self.robot_net(robot)  # (B, hidden)
-        # a row with no pedestrian attends to a dummy key and its output is zeroed below
-        # (an all-masked softmax would be NaN)
-        none = ~mask.any(dim=1)
-        pad = (~mask).clone()
-        pad[none, 0] = False
-        att, _ = self.attn(q[:, None], slots, slots, key_padding_mask=pad, need_weights=False)
-        att = att[:, 0] * (~none).to(att.dtype)[:, None]
-        return torch.cat([q, att], dim=-1)
+        r = self.robot_net(self._robot(obs))  # (B, hidden)
+        q = self.q(r).reshape(b, self.heads, self.d_head)
+        k, v = self.kv(slots).reshape(b, self.k, 2, self.heads, self.d_head).unbind(2)
+        score = torch.einsum("bhd,bkhd->bhk", q, k) / self.d_head ** 0.5
+        score = score.masked_fill(~mask[:, None], float("-inf"))
+        # a row with no pedestrian has an all -inf softmax (NaN): its weights become 0 and
+        # its attention output is zeroed, whatever the padding holds
+        w = torch.nan_to_num(torch.softmax(score, dim=-1), nan=0.0)
+        att = torch.einsum("bhk,bkhd->bhd", w, v).reshape(b, -1)
+        return torch.cat([r, self.out(att) * mask.any(dim=1, keepdim=True)], dim=-1)
 
 
 #: ``features.type`` in an agent config -> SB3 features extractor class (None: SB3 default)

@@ -58,8 +58,9 @@ class ForecastSubset(gym.ObservationWrapper):
 
 def _rotate_pairs(x: np.ndarray, c: float, s: float) -> np.ndarray:
     """Rotate consecutive (x, y) pairs of a flat vector by the angle with cos c, sin s."""
-    p = x.reshape(-1, 2)
-    return np.stack([c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1]], axis=1).ravel()
+    # as complex numbers: one multiplication instead of slicing and stacking
+    z = np.ascontiguousarray(x, dtype=np.float64).view(np.complex128) * complex(c, s)
+    return z.view(np.float64)
 
 
 class GoalFrame(gym.Wrapper):
@@ -76,7 +77,7 @@ class GoalFrame(gym.Wrapper):
 
     #: entries whose values are all (x, y) pairs; "robot" pairs are indices (0, 1), (3, 4),
     #: (5, 6): goal offset, velocity, (cos, sin) heading; its distance (2) is unchanged
-    PAIR_KEYS: tuple[str, ...] = ("pedestrians", "forecast")
+    PAIR_KEYS: tuple[str, ...] = ("pedestrians", "forecast", "planner_velocity")
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -120,3 +121,82 @@ class GoalFrame(gym.Wrapper):
         world = np.array([c * a[0] - s * a[1], s * a[0] + c * a[1]], dtype=np.float32)
         obs, reward, terminated, truncated, info = self.env.step(world)
         return self._frame(obs), reward, terminated, truncated, info
+
+
+def closest_approach(
+    traj: np.ndarray, robot_vel: np.ndarray, times: np.ndarray, contact: float,
+    moved: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted closest approach of a robot moving at ``robot_vel`` to forecast trajectories.
+
+    Args:
+        traj: forecast positions relative to the robot's current position [m], (..., H + 1, 2)
+            (the first point is now).
+        robot_vel: the robot's velocity over the look-ahead [m/s], (2,).
+        times: times of the points after now [s], (H + 1,) (the first is 0).
+        contact: robot + pedestrian radius [m].
+        moved: ``robot_vel`` already holds the robot's displacement at each time
+            ((..., H + 1, 2), broadcasting against ``traj``) instead of a velocity.
+
+    Returns:
+        The smallest surface gap [m] (negative: predicted overlap) and its time [s], both (...).
+    """
+    rel = traj - (robot_vel if moved else times[:, None] * np.asarray(robot_vel, np.float64))
+    sq = rel * rel
+    gap = np.sqrt(sq[..., 0] + sq[..., 1]) - contact  # (..., H + 1)
+    idx = np.argmin(gap, axis=-1)
+    return np.take_along_axis(gap, idx[..., None], -1)[..., 0], times[idx]
+
+
+class ForecastFeatures(gym.ObservationWrapper):
+    """Adds ``forecast_approach``: per forecast trajectory, the predicted closest approach.
+
+    For every pedestrian slot k and intention trajectory n of the forecast, two robot
+    motions over the forecast horizon: keeping its current velocity, and heading straight to
+    the goal at full speed. For each, the smallest predicted surface gap (clipped to
+    [-1, ``max_gap``] m, divided by ``max_gap``) and the time it happens (divided by the
+    horizon): 4 numbers per trajectory, 0 for absent slots and zero-probability
+    trajectories. A policy reads "this pedestrian will cut my path to the goal in 1.5 s"
+    directly instead of having to compute it from 16 coordinates (the "predicted closest
+    approach" features of the forecast-aware crowd-navigation literature). Distances and
+    times do not depend on the frame, so this can sit under or over ``GoalFrame``.
+
+    Args:
+        env: a forum env (or wrapper) with ``forecast`` and ``forecast_prob`` entries.
+        max_gap: [m] gaps beyond this are clipped (and count as "far").
+    """
+
+    def __init__(self, env: gym.Env, max_gap: float = 5.0) -> None:
+        super().__init__(env)
+        u = env.unwrapped
+        sp = dict(env.observation_space.spaces)
+        if "forecast" not in sp:
+            raise ValueError("forecast_features needs a forecast in the observation "
+                             "(observation.predictor other than 'none')")
+        cfg = u.config["observation"]
+        self.k, self.n, self.h = int(cfg["k_nearest"]), int(cfg["top_n"]), int(cfg["n_points"])
+        self.times = np.concatenate([[0.0], (u.spec_f.sub + 1) * u.dt]).astype(np.float64)
+        self.v_max, self.contact = float(u.v_max), float(u.r_robot + u.r_ped)
+        self.max_gap = float(max_gap)
+        sp["forecast_approach"] = spaces.Box(-1.0, 1.0, (self.k * self.n * 4,), np.float32)
+        self.observation_space = spaces.Dict(sp)
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        """The observation with ``forecast_approach`` (K * N * 4,) added."""
+        robot = np.asarray(observation["robot"], np.float64)
+        goal, vel = robot[:2], robot[3:5]
+        dist = float(np.hypot(*goal))
+        to_goal = goal / dist * self.v_max if dist > 1e-9 else np.zeros(2)
+        now = np.asarray(observation["pedestrians"], np.float64).reshape(self.k, 1, 1, 4)[..., :2]
+        f = np.asarray(observation["forecast"], np.float64).reshape(self.k, self.n, self.h, 2)
+        traj = np.concatenate([np.broadcast_to(now, (self.k, self.n, 1, 2)), f], axis=2)
+        # both robot motions at once: (2, K, N, H + 1, 2)
+        motion = self.times[:, None] * np.stack([vel, to_goal])[:, None, None, None]
+        gap, when = closest_approach(traj, motion, self.times, self.contact, moved=True)
+        out = np.empty((self.k, self.n, 4))
+        out[..., 0::2] = np.moveaxis(np.clip(gap, -1.0, self.max_gap) / self.max_gap, 0, -1)
+        out[..., 1::2] = np.moveaxis(when / self.times[-1], 0, -1)
+        live = (np.asarray(observation["forecast_prob"]).reshape(self.k, self.n) > 0)
+        live &= np.asarray(observation["pedestrians_mask"]).reshape(self.k, 1) > 0.5
+        out *= live[..., None]
+        return dict(observation, forecast_approach=out.astype(np.float32).ravel())

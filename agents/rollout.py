@@ -62,13 +62,18 @@ def make_env(
     env_id: str, env_config: Mapping[str, Any], seeds: Sequence[int] | None = None,
     render_mode: str | None = None, drop_observations: Sequence[str] = (),
     forecast_subset: Mapping[str, Any] | None = None, goal_frame: bool = False,
+    forecast_features: bool = False, residual: Mapping[str, Any] | None = None,
 ) -> EpisodeSeeds:
     """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
 
     ``drop_observations`` names Dict entries removed before the policy sees them
     (``FilterObservation``); a non-empty ``forecast_subset`` (``top_n``, ``points``) reduces
     the forecast (:class:`agents.obs_wrappers.ForecastSubset`); ``goal_frame`` puts
-    observations and actions in the goal-aligned frame (:class:`~agents.obs_wrappers.GoalFrame`).
+    observations and actions in the goal-aligned frame (:class:`~agents.obs_wrappers.GoalFrame`);
+    ``forecast_features`` adds the predicted closest approaches
+    (:class:`~agents.obs_wrappers.ForecastFeatures`, computed on the full forecast); a
+    non-empty ``residual`` (``scale``, ``planner``) makes actions corrections to the MPC
+    planner's (:class:`agents.residual.ResidualPlanner`, innermost: it reads the full forecast).
     Importing ``crowdnav_mif``
     registers the forum ids, also inside SubprocVecEnv workers.
     """
@@ -78,6 +83,14 @@ def make_env(
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
     env = gym.make(env_id, **kwargs)
+    if residual:
+        from agents.residual import ResidualPlanner
+
+        env = ResidualPlanner(env, **dict(residual))
+    if forecast_features:
+        from agents.obs_wrappers import ForecastFeatures
+
+        env = ForecastFeatures(env)
     if forecast_subset and "forecast" in env.observation_space.spaces:
         from agents.obs_wrappers import ForecastSubset
 

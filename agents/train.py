@@ -124,18 +124,31 @@ def _atomic_callbacks():
     return AtomicCheckpoint, SaveBest
 
 
+#: ``train.vec_env``: SB3's one process per env, all envs in this process, or
+#: ``train.n_workers`` processes each stepping a share of the envs (agents.vec)
+VEC_ENVS = ("subproc", "dummy", "sharded")
+
+
 def _vec_env(config: Mapping[str, Any]):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from agents.vec import ShardedVecEnv
+
     tr = config["train"]
     n = int(tr["n_envs"])
     kind = tr["vec_env"]
-    if kind not in ("subproc", "dummy"):
-        raise ValueError(f"train.vec_env must be 'subproc' or 'dummy', got '{kind}'")
-    cls = SubprocVecEnv if kind == "subproc" and n > 1 else DummyVecEnv
+    if kind not in VEC_ENVS:
+        raise ValueError(f"train.vec_env must be one of {VEC_ENVS}, got '{kind}'")
+    cls: Any = DummyVecEnv
+    kwargs: dict[str, Any] = {}
+    if kind == "subproc" and n > 1:
+        cls = SubprocVecEnv
+    elif kind == "sharded" and n > 1 and int(tr["n_workers"]) > 1:
+        cls, kwargs = ShardedVecEnv, {"n_workers": int(tr["n_workers"])}
     env_fn = partial(make_env, config["env_id"], config["env"], **obs_options(config))
-    return make_vec_env(env_fn, n_envs=n, seed=int(config["seed"]), vec_env_cls=cls)
+    return make_vec_env(env_fn, n_envs=n, seed=int(config["seed"]), vec_env_cls=cls,
+                        vec_env_kwargs=kwargs)
 
 
 def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start: int = 0,

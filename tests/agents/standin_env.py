@@ -130,3 +130,16 @@ class StandInEnv(gym.Env):
 
 if "StandIn-v0" not in gym.registry:
     gym.register(id="StandIn-v0", entry_point=StandInEnv)
+
+
+def for_standin(cfg: dict[str, Any]) -> dict[str, Any]:
+    """A shipped forum agent config made to fit the stand-in, in place (and returned).
+
+    The stand-in has no reward config, forecast probabilities or belief: the forum-only
+    agent-side options (forecast subset and features, dropped entries, goal frame, residual)
+    and ``env.rewards`` go; the policy is SB3's flat extractor, as CI-sized runs need.
+    """
+    cfg.update(forecast_subset={}, drop_observations=[], goal_frame=False,
+               forecast_features=False, residual={}, features={"type": "flat", "kwargs": {}})
+    cfg["env"].pop("rewards", None)
+    return cfg

@@ -75,7 +75,7 @@ def test_heads_must_divide_hidden() -> None:
 
 
 def test_attention_policy_trains_saves_and_loads(tmp_path) -> None:
-    from standin_env import STANDIN
+    from standin_env import STANDIN, for_standin
 
     from agents.artifact import load_model
     from agents.config import load_agent_config
@@ -90,7 +90,9 @@ def test_attention_policy_trains_saves_and_loads(tmp_path) -> None:
                   "eval_freq": 0},
         "features": {"type": "attention", "kwargs": {"hidden": 8, "heads": 2}},
     })
-    cfg.update(forecast_subset={}, drop_observations=[], goal_frame=False)
+    features = cfg["features"]
+    for_standin(cfg)
+    cfg["features"] = features
     res = train(cfg, out_dir=tmp_path)
     model, _ = load_model(res.final_model)
     ext = model.policy.features_extractor

@@ -15,6 +15,8 @@ from crowdnav_mif.cli import main
 
 
 def _ci_config(env_id: str, **train_over):
+    from standin_env import for_standin
+
     tr = {"total_timesteps": 512, "n_envs": 2, "vec_env": "dummy", "progress_bar": False,
           "tensorboard": False, "checkpoint_freq": 256, "eval_freq": 256,
           "n_eval_episodes": 2, **train_over}
@@ -24,7 +26,7 @@ def _ci_config(env_id: str, **train_over):
                 "policy_kwargs": {"net_arch": [16]}},
         "train": tr,
     })
-    cfg.update(forecast_subset={}, drop_observations=[], goal_frame=False)  # stand-in: no belief
+    for_standin(cfg)
     return cfg
 
 

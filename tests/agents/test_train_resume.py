@@ -9,7 +9,7 @@ import signal
 import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
-from standin_env import STANDIN
+from standin_env import STANDIN, for_standin
 
 from agents.config import load_agent_config
 from agents.train import (
@@ -33,7 +33,7 @@ def _cfg(**train_over):
                 "policy_kwargs": {"net_arch": [8]}},
         "train": tr,
     })
-    cfg.update(forecast_subset={}, drop_observations=[], goal_frame=False)
+    for_standin(cfg)
     return cfg
 
 

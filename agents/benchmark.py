@@ -86,6 +86,18 @@ def planner_cell(
     }
 
 
+def model_label(cfg: Mapping[str, Any], observation: str) -> str:
+    """The table label of a PPO model: ``PPO + <predictor>`` and its variants.
+
+    ``PPO residual + ...`` for a residual-on-planner policy; ``..., oracle reward`` when the
+    reward reads the oracle but the observation does not (the reward control).
+    """
+    head = "PPO residual" if cfg.get("residual") else "PPO"
+    source = cfg.get("env", {}).get("rewards", {}).get("prediction_source", "observation")
+    tail = ", oracle reward" if source == "oracle" and observation != "oracle" else ""
+    return f"{head} + {observation}{tail}"
+
+
 def model_cell(
     model: str | Path, n_episodes: int, density: int | None = None, seed_start: int = 0,
     env: Mapping[str, Any] | None = None, record_trajectories: int = 0,
@@ -110,7 +122,7 @@ def model_cell(
     env_cfg = heldout_env_config(cfg, **extra)
     obs = predictor_of({"env": env_cfg})
     return {
-        "label": f"PPO + {obs}", "policy": "ppo", "model": str(model), "observation": obs,
+        "label": model_label(cfg, obs), "policy": "ppo", "model": str(model), "observation": obs,
         "train_seed": int(cfg["seed"]), "train_density": trained_at,
         "density": int(env_cfg.get("density", 1)),
         "env_id": cfg["env_id"], "env": env_cfg,

@@ -170,3 +170,14 @@ def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
     else:
         assert rewards["prediction_intrusion"] == -20.0
         assert "forecast_approach" in model.observation_space.spaces
+
+
+def test_table_labels_name_residual_and_reward_control() -> None:
+    from agents.benchmark import model_label
+
+    assert model_label({"env": {}}, "cv") == "PPO + cv"
+    assert model_label({"residual": {"scale": 0.5}, "env": {}}, "mif-wlstm") == \
+        "PPO residual + mif-wlstm"
+    control = {"env": {"rewards": {"prediction_source": "oracle"}}}
+    assert model_label(control, "none") == "PPO + none, oracle reward"
+    assert model_label(control, "oracle") == "PPO + oracle"

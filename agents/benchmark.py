@@ -1,10 +1,11 @@
 """The navigation benchmark: policies x observation modules x seeds x densities.
 
 A *cell* is a plain JSON-able dict; :func:`run_cell` is a pure function of it (same cell,
-same result), so the grid can be run by the local process pool here (:func:`run_grid`) or
-handed unchanged to a cluster engine (e.g. ``ray.remote(run_cell)``). Every cell of one grid
-uses the same episode seeds, density and split, hence the same pedestrians, starts and goals;
-:func:`check_same_episodes` verifies it from the records.
+same result), so :func:`run_grid` runs a grid on either engine of :mod:`crowdnav_mif.engine`
+(the local process pool, or Ray: ``engine=Engine("ray")``) with the same results and the
+same cache keys. Every cell of one grid uses the same episode seeds, density and split,
+hence the same pedestrians, starts and goals; :func:`check_same_episodes` verifies it from
+the records.
 
 Cell keys::
 
@@ -25,6 +26,8 @@ Cell keys::
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -34,8 +37,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
-from agents.pool import map_unordered
 from agents.stats import RATE_KEYS, summarize, summary_row
+from crowdnav_mif.engine import Engine, GridError, TaskFailure, run_tasks
 
 
 def baseline_cell(
@@ -193,39 +196,97 @@ def _store(cache: Path | None, res: Mapping[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def run_cell_task(task: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`run_cell` on a worker, after checking the model file is the driver's.
+
+    ``task`` is ``{"cell", "model_digest"}``: the model travels as a path (relative paths
+    resolve in the driver's working directory, see :mod:`crowdnav_mif.engine`) and a
+    worker whose copy differs from the one the cell's key was made from refuses the cell.
+    """
+    from crowdnav_mif.io import file_digest
+
+    cell = task["cell"]
+    if task.get("model_digest") and file_digest(cell["model"]) != task["model_digest"]:
+        raise ValueError(f"model {cell['model']} on this worker differs from the driver's")
+    return run_cell(cell)
+
+
 def run_grid(
     cells: Sequence[Mapping[str, Any]], workers: int | None = None, progress: bool = True,
-    cache: str | Path | None = None,
+    cache: str | Path | None = None, engine: Engine | None = None,
 ) -> list[dict[str, Any]]:
-    """Run cells in a process pool (``workers`` processes; 1 runs in this process).
+    """Run cells on an engine (default: a local pool of ``workers`` processes).
 
     With ``cache`` (a directory) the grid is resumable: each cell is written there as
-    ``<cell_key>.json`` the moment it finishes, and cells found there are not run again
-    (a cell is a pure function of its dict, so an identical dict means an identical result).
+    ``<cell_key>.json`` the moment it arrives (the same keys whatever the engine), and cells
+    found there are not run again (a cell is a pure function of its dict, so an identical
+    dict means an identical result).
 
     Returns the results in the order of ``cells``.
+
+    Raises:
+        GridError: some cells raised; every other cell finished and was written, and
+            ``<cache>/failed.json`` holds each failed cell with its error and traceback.
     """
+    engine = (engine or Engine()).check()  # Ray missing: one line, before any cell runs
     cache_dir = Path(cache) if cache is not None else None
     if cache_dir is not None:
         cache_dir.mkdir(parents=True, exist_ok=True)
     results: list[dict[str, Any] | None] = [_load_cached(cache_dir, c) for c in cells]
     todo = [i for i, r in enumerate(results) if r is None]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = _bar(len(cells), progress)
     bar.update(len(cells) - len(todo))
-    if workers == 1:
-        for i in todo:
-            results[i] = run_cell(cells[i])
-            _store(cache_dir, results[i])
-            bar.update(1)
-    else:
-        # Ctrl-C / SIGTERM: outstanding cells cancelled, workers ended, KeyboardInterrupt
-        for k, res in map_unordered(run_cell, [dict(cells[i]) for i in todo], workers):
+    try:
+        failures = _run_todo(cells, todo, results, workers, engine, cache_dir, bar)
+    finally:
+        bar.close()
+    _report_failures(failures, len(todo), cache_dir)
+    return [r for r in results if r is not None]
+
+
+def _run_todo(cells: Sequence[Mapping[str, Any]], todo: list[int], results: list[Any],
+              workers: int | None, engine: Engine, cache_dir: Path | None,
+              bar: Any) -> list[TaskFailure]:
+    """Run the missing cells, storing each as it arrives; returns the failures."""
+    from crowdnav_mif.io import file_digest
+
+    tasks = [{"cell": dict(cells[i]),
+              "model_digest": file_digest(cells[i]["model"]) if cells[i].get("model") else None}
+             for i in todo]
+    failures = []
+    # Ctrl-C / SIGTERM: outstanding cells cancelled, workers ended, KeyboardInterrupt
+    with contextlib.closing(run_tasks(run_cell_task, tasks, workers, engine)) as stream:
+        for k, res in stream:
+            if isinstance(res, TaskFailure):
+                failures.append(dataclasses.replace(res, item=tasks[k]["cell"]))
+                continue
             results[todo[k]] = res
             _store(cache_dir, res)
             bar.update(1)
-    bar.close()
-    return [r for r in results if r is not None]
+    return failures
+
+
+def _report_failures(failures: list[TaskFailure], ran: int, cache_dir: Path | None) -> None:
+    """Raise GridError for failed cells (written to ``failed.json``); clear a stale one."""
+    path = cache_dir / "failed.json" if cache_dir is not None else None
+    if not failures:
+        if path is not None:
+            path.unlink(missing_ok=True)
+        return
+    where = ""
+    if path is not None:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps([{"cell": f.item, "error": f.error, "host": f.host,
+                                    "traceback": f.traceback} for f in failures],
+                                  indent=2, default=str), encoding="utf-8")
+        os.replace(tmp, path)
+        where = f" (details: {path})"
+    raise GridError(failures, ran, describe=_describe_cell, where=where)
+
+
+def _describe_cell(cell: Mapping[str, Any]) -> str:
+    return (f"{cell['label']} x{cell['density']} episodes {cell['episodes']['start']}+"
+            f"{cell['episodes']['n']} key {cell_key(cell)[:12]}")
 
 
 def _bar(n: int, on: bool) -> Any:

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from crowdnav_mif.cli.common import CLIError
+from crowdnav_mif.engine import GridError
 
 #: command modules, in --help order
 COMMAND_MODULES: tuple[str, ...] = (
@@ -60,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # one clear line unless --debug
         if args.debug:
             raise
-        known = isinstance(exc, (CLIError, ValueError, FileNotFoundError, KeyError, OSError))
+        known = isinstance(exc, (CLIError, GridError, ValueError, FileNotFoundError, KeyError,
+                                 OSError))
         msg = str(exc) if known else f"{type(exc).__name__}: {exc}"
         print(f"crowdnav-mif {args.command}: error: {msg}", file=sys.stderr)
         return 1

@@ -13,10 +13,12 @@ from typing import Any
 
 from crowdnav_mif.cli.common import (
     CLIError,
+    add_engine_flags,
     add_json_flag,
     check_names,
     check_number,
     emit_json,
+    engine_of,
     env_predictor_names,
     markdown_table,
 )
@@ -71,7 +73,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "benchmark", help="policies x observation modules x seeds x densities",
         description="Evaluate saved PPO models and non-learned baselines on the same held-out "
-        "episodes; writes results.md/.csv/.json, cells.csv, episodes.csv and plots.",
+        "episodes; writes results.md/.csv/.json, cells.csv, episodes.csv and plots. With "
+        "--train: the training grid (train every setup x density x seed, judge convergence, "
+        "benchmark, ship the best seed; as scripts/run_benchmark.py).",
     )
     p.add_argument("--models", nargs="*", default=None, metavar="PATH",
                    help="model zips or folders searched for *.zip (default: shipped policies)")
@@ -91,21 +95,61 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pedestrians", default="replay", choices=["replay", "reactive"],
                    help="replayed pedestrians (default) or reactive ones that yield to the "
                    "robot (env config 'pedestrians')")
-    p.add_argument("--densities", nargs="+", type=int, default=[1, 3])
-    p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
+    p.add_argument("--densities", nargs="+", type=int, default=None,
+                   help="densities (default 1 3; with --train: training densities, default 3)")
+    p.add_argument("--episodes", type=int, default=None,
+                   help="episodes per cell (default 100; with --train 500)")
     p.add_argument("--seed-start", type=int, default=0)
-    p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes, or CPUs of the local Ray (default: cores)")
     p.add_argument("--trajectories", type=int, default=1, help="episodes to plot per cell")
     p.add_argument("--env-id", default="CrowdNavForum-v0", help="env of the baselines")
     p.add_argument("--all-densities", action="store_true",
                    help="evaluate each model at every density, not only its training one")
     p.add_argument("--chunk", type=int, default=None, metavar="N",
                    help="run each cell as cells of N episodes (slow cells keep finished parts)")
-    p.add_argument("--out", default="benchmark_out", help="output folder")
+    p.add_argument("--out", default=None,
+                   help="output folder (default benchmark_out; with --train results/benchmark)")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="finished cells are written here and reused (default: OUT/cells)")
+    add_engine_flags(p)
+    _register_training_grid(p)
     add_json_flag(p)
     p.set_defaults(func=_benchmark)
+
+
+#: flags of the training grid only: dest -> default
+_TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": 100_000, "envs": 1, "assign": [],
+               "runs": "runs/benchmark", "ship": "agents/policies", "eval_densities": None,
+               "eval_env": "{}", "skip_train": False, "train_only": False, "final": False}
+#: flags of the evaluation-only benchmark: dest -> default
+_EVAL_ONLY = {"models": None, "planners": [], "forecast_mode": "auto", "online_forecasts": [],
+              "predictor_config": [], "pedestrians": "replay", "seed_start": 0,
+              "trajectories": 1, "all_densities": False, "chunk": None, "cache": None}
+
+
+def _register_training_grid(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("training grid (--train; agents.grid)")
+    g.add_argument("--train", action="store_true",
+                   help="train every setup x density x seed, then benchmark and ship")
+    g.add_argument("--setups", nargs="+", default=None, metavar="SETUP",
+                   help="setups to train, names of agents.grid.SETUP_CONFIG (default: none cv "
+                   "mif-wlstm oracle)")
+    g.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds")
+    g.add_argument("--steps", type=int, default=100_000, help="env steps per training run")
+    g.add_argument("--envs", type=int, default=1, help="envs per training run")
+    g.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra config override of every run (repeatable)")
+    g.add_argument("--runs", default="runs/benchmark", help="training run directories")
+    g.add_argument("--ship", default="agents/policies",
+                   help="where the best seeds are copied ('' : not shipped)")
+    g.add_argument("--eval-densities", nargs="+", type=int, default=None,
+                   help="densities every model is evaluated at (default: its own)")
+    g.add_argument("--eval-env", default="{}", metavar="YAML",
+                   help="env overrides of every evaluation cell, e.g. '{days: [24Aug]}'")
+    g.add_argument("--skip-train", action="store_true", help="only evaluate existing runs")
+    g.add_argument("--train-only", action="store_true", help="stop after training")
+    g.add_argument("--final", action="store_true", help="evaluate final, not best, models")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -260,8 +304,24 @@ def _check_benchmark(args: argparse.Namespace) -> None:
         _forecast_env(args, name)  # JSON errors now, not in a worker
 
 
+def _check_mode(args: argparse.Namespace) -> None:
+    """Flags of one mode given in the other are errors, not silently ignored."""
+    wrong = _EVAL_ONLY if args.train else _TRAIN_ONLY
+    for dest, default in wrong.items():
+        if getattr(args, dest) != default:
+            flag = "--" + {"assign": "set"}.get(dest, dest).replace("_", "-")
+            raise CLIError(f"{flag} {'does not apply to' if args.train else 'needs'} --train")
+
+
 def _benchmark(args: argparse.Namespace) -> int:
+    _check_mode(args)
+    if args.train:
+        return _training_grid(args)
+    args.densities = args.densities or [1, 3]
+    args.episodes = args.episodes or 100
+    args.out = args.out or "benchmark_out"
     _check_benchmark(args)
+    engine = engine_of(args)
     from agents.benchmark import (
         baseline_cell,
         markdown_rows,
@@ -298,7 +358,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         # chunk by chunk across the rows, so that a stopped grid has the same seeds in each
         cells = sorted(parts, key=lambda c: c["episodes"]["start"])
     results = run_grid(cells, args.workers, progress=not args.json,
-                       cache=args.cache or Path(args.out) / "cells")
+                       cache=args.cache or Path(args.out) / "cells", engine=engine)
     paths = write_outputs(results, args.out)
     pooled = pooled_rows(results)
     if args.json:
@@ -306,4 +366,37 @@ def _benchmark(args: argparse.Namespace) -> int:
         return 0
     print(markdown_table(markdown_rows(pooled)))
     print(f"\nwritten: {', '.join(str(v) for v in paths.values())}")
+    return 0
+
+
+def _training_grid(args: argparse.Namespace) -> int:
+    """``benchmark --train``: :func:`agents.grid.run_training_grid` from the flags."""
+    import os
+    import sys
+
+    import yaml
+
+    from agents.grid import GridOptions, run_training_grid
+
+    try:
+        eval_env = yaml.safe_load(args.eval_env) or {}
+    except yaml.YAMLError as exc:
+        raise CLIError(f"--eval-env is not YAML: {exc}") from None
+    opts = GridOptions(
+        setups=args.setups or GridOptions().setups, densities=args.densities or [3],
+        eval_densities=args.eval_densities, seeds=args.seeds, steps=args.steps,
+        envs=args.envs, assign=args.assign, episodes=args.episodes or 500,
+        baselines=args.baselines, env_id=args.env_id,
+        parallel=args.workers or os.cpu_count() or 1, runs=args.runs,
+        out=args.out or "results/benchmark", ship=args.ship, eval_env=eval_env,
+        skip_train=args.skip_train, train_only=args.train_only, final=args.final)
+    try:
+        opts.check()
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    engine = engine_of(args)
+    say = (lambda line: print(line, file=sys.stderr, flush=True)) if args.json else None
+    summary = run_training_grid(opts, engine, progress=not args.json, say=say)
+    if args.json:
+        emit_json(summary)
     return 0

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Iterable
 from typing import Any
 
+from crowdnav_mif.engine import ENGINES
 from crowdnav_mif.io import markdown_table  # noqa: F401  (re-exported for the commands)
 
 
@@ -62,6 +63,26 @@ def add_data_flag(parser: argparse.ArgumentParser) -> None:
         "--data", default=None, metavar="DIR",
         help="Edinburgh data directory (default: $CROWDNAV_MIF_DATA, then ~/.local/share/...)",
     )
+
+
+def add_engine_flags(parser: argparse.ArgumentParser) -> None:
+    """``--engine local|ray`` and ``--ray-address ADDR`` (see :mod:`crowdnav_mif.engine`)."""
+    parser.add_argument("--engine", default="local", choices=ENGINES,
+                        help="local: a process pool here (default); ray: Ray tasks (the "
+                        "optional extra crowdnav-mif[ray])")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="join this Ray cluster (auto, HOST:6379); default: start a local "
+                        "Ray of --workers CPUs")
+
+
+def engine_of(args: argparse.Namespace) -> Any:
+    """The :class:`crowdnav_mif.engine.Engine` of the flags, checked (Ray importable)."""
+    from crowdnav_mif.engine import Engine, EngineError
+
+    try:
+        return Engine(args.engine, args.ray_address).check()
+    except EngineError as exc:
+        raise CLIError(str(exc)) from None
 
 
 def emit_json(doc: Any) -> None:

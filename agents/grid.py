@@ -1,0 +1,282 @@
+"""The training grid: train every setup x density x seed, judge, benchmark, ship the best seed.
+
+Behind ``crowdnav-mif benchmark --train`` and ``scripts/run_benchmark.py``. Phases (each
+resumable: training resumes from checkpoints, finished cells are reused):
+
+1. train every (setup, density, seed) with :func:`agents.train.train`, one task each on an
+   engine of :mod:`crowdnav_mif.engine` (local pool or Ray; each task asks for the CPUs and
+   GPU of its config, :func:`training_resources`);
+2. judge convergence from each EvalCallback curve (held-out seeds of the train split);
+3. benchmark the models (best held-out checkpoint) and the baselines on the same
+   held-out-pedestrian episodes (split "test") with :func:`agents.benchmark.run_grid`;
+4. ship the best seed of each (setup, density) by its *held-out train-split* score (never by
+   test results).
+
+Run directories are ``<runs>/<name>-d<density>-s<seed>`` and benchmark cells are cached in
+``<out>/cells``, so a grid interrupted in any phase is continued by running it again.
+On Ray the run directories are written by the workers: ``runs`` must be on a filesystem the
+driver and every worker share (relative paths resolve in the driver's working directory).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.config import load_agent_config, run_name
+from crowdnav_mif.engine import Engine, GridError, Resources, TaskFailure, run_tasks
+
+#: setup name -> shipped agent config (agents/configs/<name>.yaml); add setups here
+SETUP_CONFIG: dict[str, str] = {
+    "none": "ppo_none", "cv": "ppo_cv", "mif-ilm": "ppo_mif_ilm",
+    "mif-wlstm": "ppo_mif_wlstm", "oracle": "ppo_oracle",
+}
+
+
+@dataclass
+class GridOptions:
+    """Everything a training grid is made of (the flags of ``benchmark --train``).
+
+    Attributes:
+        setups: names of :data:`SETUP_CONFIG`.
+        densities: training densities (one run per setup, density and seed).
+        eval_densities: densities every model is evaluated at (None: its own).
+        seeds: training seeds.
+        steps: env steps per training run.
+        envs: envs per training run.
+        assign: extra dotted config overrides of every run (``KEY=VALUE``).
+        episodes: benchmark episodes per cell.
+        baselines: non-learned baselines benchmarked beside the models.
+        env_id: the env of every run and cell.
+        parallel: local processes (or CPUs of a local Ray) for training and evaluation.
+        runs: parent of the training run directories.
+        out: tables, plots and the benchmark's cell cache (``<out>/cells``).
+        ship: where the best seeds are copied ("" or None: not shipped).
+        eval_env: env overrides of every evaluation cell.
+        skip_train: only evaluate existing runs.
+        train_only: stop after training.
+        final: evaluate final, not best, models.
+    """
+
+    setups: list[str] = field(default_factory=lambda: ["none", "cv", "mif-wlstm", "oracle"])
+    densities: list[int] = field(default_factory=lambda: [3])
+    eval_densities: list[int] | None = None
+    seeds: list[int] = field(default_factory=lambda: [0])
+    steps: int = 100_000
+    envs: int = 1
+    assign: list[str] = field(default_factory=list)
+    episodes: int = 500
+    baselines: list[str] = field(default_factory=lambda: ["stay", "straight", "orca"])
+    env_id: str = "CrowdNavForum-v0"
+    parallel: int = 2
+    runs: str = "runs/benchmark"
+    out: str = "results/benchmark"
+    ship: str | None = "agents/policies"
+    eval_env: dict[str, Any] = field(default_factory=dict)
+    skip_train: bool = False
+    train_only: bool = False
+    final: bool = False
+
+    def check(self) -> None:
+        """Raise ValueError naming the first bad option (before any run starts)."""
+        unknown = [s for s in self.setups if s not in SETUP_CONFIG]
+        if unknown:
+            raise ValueError(f"unknown setup '{unknown[0]}' (known: {', '.join(SETUP_CONFIG)})")
+        for name in ("steps", "envs", "episodes", "parallel"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not isinstance(self.eval_env, dict):
+            raise ValueError(f"eval_env must be a mapping, got {self.eval_env!r}")
+
+
+def configs(opts: GridOptions) -> list[dict[str, Any]]:
+    """The resolved agent config of every run, densities first (x3 is the headline)."""
+    return [load_agent_config(SETUP_CONFIG[setup], assignments=[
+        f"env.density={d}", f"seed={s}", f"train.total_timesteps={opts.steps}",
+        f"train.n_envs={opts.envs}", "train.vec_env=dummy", f"env_id={opts.env_id}",
+        "train.progress_bar=false", *opts.assign])
+        for d in opts.densities for setup in opts.setups for s in opts.seeds]
+
+
+def training_resources(task: dict[str, Any]) -> Resources:
+    """CPUs and GPU of one training task, from its config.
+
+    One CPU per env process (``subproc``; one in all for ``dummy``) and torch's threads;
+    ``ppo.device`` "cuda..." requires a GPU, "auto" takes one when the cluster has any.
+    """
+    cfg = task["config"]
+    tr = cfg["train"]
+    procs = int(tr["n_envs"]) if tr["vec_env"] == "subproc" else 1
+    device = str(cfg["ppo"].get("device", "cpu"))
+    return Resources(num_cpus=float(max(procs, int(tr.get("torch_threads", 1)))),
+                     num_gpus=1.0 if device.startswith("cuda") else 0.0,
+                     gpu_if_present=device == "auto")
+
+
+def train_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Train (or resume) one run on a worker; its run directory is under ``task["runs"]``."""
+    from agents.train import train
+
+    t0 = time.perf_counter()
+    res = train(task["config"], out_dir=task["runs"], resume=True)
+    return {"run": run_name(task["config"]), "timesteps": res.timesteps, "wall_s": res.wall_s,
+            "steps_per_s": res.steps_per_s, "total_wall_s": time.perf_counter() - t0}
+
+
+def train_all(cfgs: list[dict[str, Any]], opts: GridOptions, engine: Engine | None = None,
+              say: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Train every config; finished runs are printed as they arrive.
+
+    Raises:
+        GridError: some runs failed; the others finished (their checkpoints are kept).
+    """
+    say = say or _print
+    tasks = [{"config": c, "runs": opts.runs} for c in cfgs]
+    done, failures = [], []
+    with contextlib.closing(run_tasks(train_task, tasks, opts.parallel, engine,
+                                      training_resources)) as stream:
+        for k, r in stream:
+            if isinstance(r, TaskFailure):
+                failures.append(dataclasses.replace(r, item=run_name(cfgs[k])))
+                continue
+            say(f"trained {r['run']}: {r['timesteps']} steps, {r['wall_s']:.0f} s, "
+                f"{r['steps_per_s']:.0f} steps/s")
+            done.append(r)
+    if failures:
+        raise GridError(failures, len(tasks), describe=str, where=f" (runs in {opts.runs})")
+    return done
+
+
+def model_of(cfg: dict[str, Any], opts: GridOptions) -> Path | None:
+    """The run's model to benchmark: best held-out checkpoint, else final (None: no model)."""
+    from agents.artifact import read_metadata
+
+    run = Path(opts.runs) / run_name(cfg)
+    best, final = run / "best" / "best_model.zip", run / "final.zip"
+    for p in ([final] if opts.final else [best, final]):
+        if p.is_file():
+            try:
+                read_metadata(p)
+                return p
+            except ValueError:
+                continue
+    return None
+
+
+def convergence_table(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, Any]]:
+    """One row per run: steps, wall time, the convergence verdict and the success curve."""
+    from agents.artifact import read_metadata
+    from agents.train import judge_convergence, read_curve
+
+    rows = []
+    for c in cfgs:
+        run = Path(opts.runs) / run_name(c)
+        curve = read_curve(run)
+        j = judge_convergence(curve)
+        meta = read_metadata(run / "final.zip") if (run / "final.zip").is_file() else {}
+        rows.append({"run": run_name(c), "timesteps": meta.get("timesteps"),
+                     "train_wall_s": round(float(meta.get("wall_s", float("nan"))), 1),
+                     "evals": j["evaluations"], "best_return_at": j["best_return_at"],
+                     "last3_success": j["last_success"], "prev3_success": j["previous_success"],
+                     "converged": j["converged"],
+                     "curve": " ".join(f"{r.get('success_rate', float('nan')):.2f}"
+                                       for r in curve)})
+    return rows
+
+
+def ship(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[str]:
+    """Copy the best seed of each (setup, density) by held-out train-split return."""
+    from agents.train import read_curve
+
+    groups: dict[tuple[str, int], list[tuple[float, Path]]] = {}
+    for c in cfgs:
+        m = model_of(c, opts)
+        curve = read_curve(Path(opts.runs) / run_name(c))
+        if m is None or not curve:
+            continue
+        score = max(r["mean_return"] for r in curve)
+        groups.setdefault((c["name"], int(c["env"]["density"])), []).append((score, m))
+    dest = Path(str(opts.ship))
+    dest.mkdir(parents=True, exist_ok=True)
+    shipped = []
+    for (name, d), cands in sorted(groups.items()):
+        _, m = max(cands, key=lambda t: t[0])
+        target = dest / f"{name}-d{d}.zip"
+        shutil.copy(m, target)
+        shutil.copy(m.with_suffix(".json"), target.with_suffix(".json"))
+        shipped.append(str(target))
+    return shipped
+
+
+def eval_cells(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, Any]]:
+    """Baseline cells (the runs' env without the forecast module) and one cell per model."""
+    from agents.benchmark import baseline_cell, model_cell
+
+    base_env = {k: v for k, v in cfgs[0]["env"].items()
+                if k not in ("observation", "density", "split")}
+    base_env.update(opts.eval_env)
+    eval_d = opts.eval_densities or opts.densities
+    cells = [baseline_cell(b, d, opts.episodes, opts.env_id, base_env, record_trajectories=1)
+             for d in eval_d for b in opts.baselines]
+    models = [m for m in (model_of(c, opts) for c in cfgs) if m is not None]
+    if opts.eval_densities:
+        return cells + [model_cell(m, opts.episodes, d, env=opts.eval_env,
+                                   record_trajectories=1) for d in eval_d for m in models]
+    return cells + [model_cell(m, opts.episodes, env=opts.eval_env, record_trajectories=1)
+                    for m in models]
+
+
+def run_training_grid(opts: GridOptions, engine: Engine | None = None, progress: bool = True,
+                      say: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """All four phases; writes ``<out>/summary.json`` and returns it.
+
+    ``say`` gets the progress lines and tables (stdout by default). With ``train_only`` the
+    summary stops after the training rows and is not written.
+
+    Raises:
+        GridError: a run or a benchmark cell failed (the rest finished and were kept).
+    """
+    from agents.benchmark import markdown_rows, pooled_rows, run_grid, write_outputs
+    from agents.plots import plot_curves
+    from agents.train import read_curve
+    from crowdnav_mif.io import markdown_table
+
+    say = say or _print
+    opts.check()
+    engine = (engine or Engine()).check()
+    cfgs = configs(opts)
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {"args": dataclasses.asdict(opts), "engine": engine.name}
+    if not opts.skip_train:
+        summary["training"] = train_all(cfgs, opts, engine, say)
+        if opts.train_only:
+            return summary
+    conv = convergence_table(cfgs, opts)
+    summary["convergence"] = conv
+    (out / "convergence.md").write_text(markdown_table(conv) + "\n", encoding="utf-8")
+    plot_curves({run_name(c): read_curve(Path(opts.runs) / run_name(c)) for c in cfgs},
+                out / "learning_curves.png")
+    say(markdown_table(conv))
+    t0 = time.perf_counter()
+    results = run_grid(eval_cells(cfgs, opts), opts.parallel, progress=progress,
+                       cache=out / "cells", engine=engine)
+    summary["eval_wall_s"] = time.perf_counter() - t0
+    summary["files"] = {k: str(v) for k, v in write_outputs(results, out).items()}
+    summary["rows"] = pooled_rows(results)
+    summary["shipped"] = ship(cfgs, opts) if opts.ship else []
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    say(markdown_table(markdown_rows(summary["rows"])))
+    say(f"written: {', '.join(summary['files'].values())}; shipped: {summary['shipped']}")
+    return summary
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)

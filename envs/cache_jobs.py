@@ -4,10 +4,19 @@
 are exactly those its episodes load) and lists one :class:`CacheJob` per day;
 :func:`run_jobs` builds the missing ones, busiest first, in ``workers`` processes, with one
 tqdm bar over all track points (stderr). Behind ``crowdnav-mif cache build``.
+
+With ``engine=Engine("ray")`` (:mod:`crowdnav_mif.engine`) each job is one Ray task. A job
+carries its day's tracks, the predictor's name and config and the cache path the driver
+computed; the worker builds with the same :func:`envs.cache_store.load_or_build` (file
+lock, atomic rename) into ``$CROWDNAV_MIF_CACHE/forecasts`` of the driver, which therefore
+must be a filesystem every worker shares at the same path. The driver verifies each cache
+as it arrives, so a worker that wrote elsewhere fails its job; failed jobs are reported
+together after the others finished (:class:`crowdnav_mif.engine.GridError`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
@@ -18,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from crowdnav_mif.engine import Engine, GridError, TaskFailure, run_tasks
 
 from .cache_store import cache_path, load_or_build, verify
 from .crowd import DayReplay
@@ -89,14 +100,18 @@ def plan_jobs(
 
 def run_jobs(
     jobs: Sequence[CacheJob], workers: int = 1, progress: bool = True,
-    log: Callable[[str], None] | None = None,
+    log: Callable[[str], None] | None = None, engine: Engine | None = None,
 ) -> list[dict[str, Any]]:
     """Build the jobs' caches that do not verify yet; one result row per job.
 
     Rows: the job's fields plus ``built`` (False: a valid cache was there), ``seconds`` and
     ``cpu_s`` (wall and CPU time of the build in its worker; on a shared machine CPU time is
     the load-independent figure) and both per track point.
+
+    Raises:
+        GridError: on the ray engine, some jobs failed (the others were built).
     """
+    engine = (engine or Engine()).check()
     rows: dict[int, dict[str, Any]] = {}
     todo = []
     for i, job in enumerate(jobs):
@@ -114,7 +129,9 @@ def run_jobs(
     total = sum(jobs[i].points for i in todo)
     bar = _bar(total, progress)
     try:
-        if workers <= 1 or len(todo) <= 1:
+        if engine.name != "local":
+            done = _run_engine([jobs[i] for i in todo], workers, engine, bar)
+        elif workers <= 1 or len(todo) <= 1:
             done = _run_here([jobs[i] for i in todo], bar)
         else:
             done = _run_pool([jobs[i] for i in todo], workers, bar)
@@ -165,6 +182,45 @@ def _report(bar: Any, job: CacheJob, row: dict[str, Any]) -> None:
            f"{row['cpu_s']:.1f} s CPU, {row['cpu_ms_per_point']:.2f} ms CPU per point")
     if bar is not None:
         bar.write(msg, file=sys.stderr)
+
+
+# --- engine tasks (Ray) -----------------------------------------------------------------
+
+def engine_job(job: CacheJob) -> dict[str, Any]:
+    """:func:`build_job` as an engine task: one torch thread, no per-point progress."""
+    with contextlib.suppress(ImportError):
+        import torch
+
+        torch.set_num_threads(1)
+    return build_job(job)
+
+
+def _run_engine(jobs: list[CacheJob], workers: int, engine: Engine,
+                bar: Any) -> list[dict[str, Any]]:
+    """Jobs as engine tasks; the bar advances by a job's points when its cache arrives."""
+    results: dict[int, dict[str, Any]] = {}
+    failures: list[TaskFailure] = []
+    with contextlib.closing(run_tasks(engine_job, jobs, workers, engine)) as stream:
+        for i, row in stream:
+            job = jobs[i]
+            if not isinstance(row, TaskFailure) and verify(job.path)[0] is None:
+                row = TaskFailure(error=f"the cache built for {job.day.day} {job.split} is not "
+                                  f"valid at {job.path} on the driver (a shared filesystem?)",
+                                  traceback="", host="", index=i, item=job)
+            if isinstance(row, TaskFailure):
+                failures.append(row)
+                continue
+            results[i] = row
+            if bar is not None:
+                bar.update(job.points)
+            _report(bar, job, row)
+    if failures:
+        raise GridError(failures, len(jobs), describe=_describe_job)
+    return [results[i] for i in range(len(jobs))]
+
+
+def _describe_job(job: CacheJob) -> str:
+    return f"{job.predictor} {job.day.day} {job.split}"
 
 
 # --- worker processes --------------------------------------------------------------------

@@ -25,6 +25,31 @@ def data_dir() -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def ray_session():
+    """One local Ray for the session (2 CPUs, no dashboard), shut down at its end.
+
+    Its workers inherit this environment, with the stand-in env (tests/agents) on
+    PYTHONPATH. Skips without Ray, fails under CROWDNAV_MIF_REQUIRE_RAY (CI).
+    """
+    try:
+        import ray
+    except ImportError:
+        if os.environ.get("CROWDNAV_MIF_REQUIRE_RAY"):
+            pytest.fail("Ray is not installed but CROWDNAV_MIF_REQUIRE_RAY is set")
+        pytest.skip("Ray is not installed (pip install 'crowdnav-mif[ray]')")
+    agents_tests = str(Path(__file__).resolve().parent / "agents")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (agents_tests, os.environ.get("PYTHONPATH")) if p))
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+        mp.undo()
+
+
 @pytest.fixture(autouse=True)
 def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch):
     """Each test session gets its own processed-data cache (never the user's)."""

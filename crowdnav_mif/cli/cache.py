@@ -15,8 +15,10 @@ from typing import Any
 from crowdnav_mif.cli.common import (
     CLIError,
     add_data_flag,
+    add_engine_flags,
     add_json_flag,
     emit_json,
+    engine_of,
     markdown_table,
 )
 
@@ -64,7 +66,9 @@ def _register_build(acts: argparse._SubParsersAction) -> None:
                    help="day labels, e.g. 12Sep 06Sep (default: every day of the data)")
     b.add_argument("--split", nargs="+", default=["train", "test"], choices=SPLITS,
                    help="splits whose pedestrians are forecast (default: train test)")
-    b.add_argument("--workers", type=int, default=2, help="processes, one day each (default 2)")
+    b.add_argument("--workers", type=int, default=2,
+                   help="processes (or CPUs of a local Ray), one day each (default 2)")
+    add_engine_flags(b)
     add_data_flag(b)
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(b)
@@ -103,6 +107,7 @@ def _build(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise CLIError(f"--workers must be >= 1, got {args.workers}")
+    engine = engine_of(args)
     env = env_config_of(args)
     if not data_configured(env.get("data")):  # asked-for means required: no synthetic fallback
         from crowdnav_mif.paths import HOW_TO_GET_DATA, resolve_data_dir
@@ -114,13 +119,15 @@ def _build(args: argparse.Namespace) -> int:
     splits = list(dict.fromkeys(args.split))
     jobs = plan_jobs(env, splits, args.days)
     t0 = time.perf_counter()
-    rows = run_jobs(jobs, workers=args.workers, progress=not args.no_progress, log=_stderr)
+    rows = run_jobs(jobs, workers=args.workers, progress=not args.no_progress, log=_stderr,
+                    engine=engine)
     wall = time.perf_counter() - t0
     obs = env["observation"]
     summary = {
         "predictor": obs["predictor"], "predictor_config": obs.get("predictor_config", {}),
         "spec": jobs[0].spec.__dict__ if jobs else None, "splits": splits,
-        "workers": args.workers, "jobs": len(rows), "built": sum(r["built"] for r in rows),
+        "workers": args.workers, "engine": engine.name, "jobs": len(rows),
+        "built": sum(r["built"] for r in rows),
         "points_built": sum(r["points"] for r in rows if r["built"]),
         "wall_s": round(wall, 1), "sum_build_s": round(sum(r["seconds"] for r in rows), 1),
         "sum_cpu_s": round(sum(r["cpu_s"] for r in rows), 1),

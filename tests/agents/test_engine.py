@@ -1,17 +1,17 @@
 """The Ray engine against the local one: same records, resume, failed cells, missing extra.
 
-One local Ray (2 CPUs, no dashboard) serves the module. Under CI (.ci/run sets
-CROWDNAV_MIF_REQUIRE_RAY=1) a missing Ray is a failure, not a skip.
+One local Ray (2 CPUs, no dashboard: the ``ray_session`` fixture of tests/conftest.py)
+serves every test that asks for it. Under CI (.ci/run sets CROWDNAV_MIF_REQUIRE_RAY=1) a
+missing Ray is a failure, not a skip.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import sys
 
 import pytest
-from standin_env import HERE, STANDIN
+from standin_env import STANDIN
 
 from agents.benchmark import baseline_cell, cell_key, model_cell, run_grid
 from agents.config import load_agent_config
@@ -20,25 +20,6 @@ from crowdnav_mif.cli import main
 from crowdnav_mif.engine import RAY_MISSING, Engine, EngineError, GridError
 
 RAY = Engine("ray")
-
-
-@pytest.fixture(scope="module")
-def ray_session(tmp_path_factory):
-    try:
-        import ray
-    except ImportError:
-        if os.environ.get("CROWDNAV_MIF_REQUIRE_RAY"):
-            pytest.fail("Ray is not installed but CROWDNAV_MIF_REQUIRE_RAY is set")
-        pytest.skip("Ray is not installed (pip install 'crowdnav-mif[ray]')")
-    mp = pytest.MonkeyPatch()  # workers inherit the environment of ray.init
-    mp.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(HERE),
-                                                        os.environ.get("PYTHONPATH")) if p))
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
-        mp.undo()
 
 
 @pytest.fixture(scope="module")

@@ -93,6 +93,20 @@ def test_errors(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert "--predictor-config is not JSON" in capsys.readouterr().err
 
 
+def test_build_as_ray_tasks(ray_session, data: Path, capsys: pytest.CaptureFixture[str]):
+    args = ["cache", "build", "--predictor", "cv", "--data", str(data), "--split", "test",
+            "train", "--engine", "ray", "--json"]
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["summary"]["engine"] == "ray"
+    assert [(r["split"], r["built"]) for r in doc["caches"]] == [("test", True), ("train", True)]
+    assert all(Path(r["path"], "meta.json").is_file() for r in doc["caches"])  # the driver's
+    assert main(["cache", "info", "--verify", "--json"]) == 0
+    assert {r["status"] for r in json.loads(capsys.readouterr().out)["caches"]} == {"verified"}
+    assert main(args) == 0  # built once: the second run finds them
+    assert [r["built"] for r in json.loads(capsys.readouterr().out)["caches"]] == [False, False]
+
+
 @pytest.mark.slow
 def test_build_in_two_worker_processes(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["cache", "build", "--predictor", "cv", "--data", str(data), "--split", "test",

@@ -271,21 +271,23 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     if ray.is_initialized():
         yield ray
         return
+    kw: dict[str, Any] = {"num_cpus": num_cpus} if address is None else {}
     main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    before = signal.getsignal(signal.SIGTERM) if main else None
     try:
-        kw: dict[str, Any] = {"num_cpus": num_cpus} if address is None else {}
-        try:
-            ray.init(address=address, include_dashboard=False, logging_level="warning",
-                     configure_logging=True, **kw)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise EngineError(f"cannot start or join Ray at {address or 'local'}: {exc}") from exc
+        ray.init(address=address, include_dashboard=False, logging_level="warning",
+                 configure_logging=True, **kw)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        raise EngineError(f"cannot start or join Ray at {address or 'local'}: {exc}") from exc
+    if main:  # after ray.init, which installs its own (crash-report) SIGTERM handler
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
         yield ray
     finally:
         with contextlib.suppress(Exception):
             ray.shutdown()
         if main:
-            signal.signal(signal.SIGTERM, old)
+            signal.signal(signal.SIGTERM, before)
 
 
 def _ray_tasks(fn: Callable[[Any], Any], items: Sequence[Any], engine: Engine,

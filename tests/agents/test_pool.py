@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import subprocess
@@ -80,3 +81,48 @@ def test_signal_ends_the_benchmark_and_all_its_workers(tmp_path, standin_path, s
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_path, sig):
+    if importlib.util.find_spec("ray") is None:
+        if os.environ.get("CROWDNAV_MIF_REQUIRE_RAY"):
+            pytest.fail("Ray is not installed but CROWDNAV_MIF_REQUIRE_RAY is set")
+        pytest.skip("Ray is not installed")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(REPO), os.environ["PYTHONPATH"]])}
+    cmd = [sys.executable, "-m", "crowdnav_mif", "benchmark", "--models", "--baselines",
+           "straight", "orca", "--densities", "1", "--episodes", "1000000", "--workers", "2",
+           "--env-id", standin_path, "--out", str(tmp_path / "out"), "--json",
+           "--engine", "ray"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        tasks: list[int] = []
+        while time.monotonic() < deadline and len(tasks) < 2:  # both cells running
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+            tasks = [p for p in _children(proc.pid) if "ray::guarded" in _cmdline(p)]
+            time.sleep(0.2)
+        assert len(tasks) == 2, "the Ray tasks never started"
+        started = _children(proc.pid)  # gcs, raylet, agents, workers
+        proc.send_signal(sig)
+        assert proc.wait(timeout=30) == 130
+        t0 = time.monotonic()
+        while any(_alive(p) for p in started) and time.monotonic() - t0 < 10:
+            time.sleep(0.1)
+        assert not [_cmdline(p) for p in started if _alive(p)], "Ray processes left behind"
+        err = proc.stderr.read() if proc.stderr else ""
+        assert "Traceback" not in err and "SIGTERM received" not in err, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""

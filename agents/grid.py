@@ -1,7 +1,7 @@
 """The training grid: train every setup x density x seed, judge, benchmark, ship the best seed.
 
 Behind ``crowdnav-mif benchmark --train`` and ``scripts/run_benchmark.py``. Phases (each
-resumable: training resumes from checkpoints, finished cells are reused):
+resumable: training resumes from checkpoints, finished runs and cells are reused):
 
 1. train every (setup, density, seed) with :func:`agents.train.train`, one task each on an
    engine of :mod:`crowdnav_mif.engine` (local pool or Ray; each task asks for the CPUs and
@@ -120,11 +120,34 @@ def training_resources(task: dict[str, Any]) -> Resources:
                      gpu_if_present=device == "auto")
 
 
+def finished_steps(cfg: dict[str, Any], runs: str | Path) -> int | None:
+    """Steps of a finished run of exactly ``cfg`` (its budget reached), else None.
+
+    A finished run is not trained again: resuming it would re-save (re-stamp) its models,
+    whose new digests would change the benchmark cells' keys.
+    """
+    from agents.artifact import read_metadata
+
+    run = Path(runs) / run_name(cfg)
+    try:
+        saved = json.loads((run / "config.json").read_text(encoding="utf-8"))
+        steps = int(read_metadata(run / "final.zip")["timesteps"])
+    except (OSError, ValueError, KeyError):
+        return None
+    same = saved == json.loads(json.dumps(cfg, default=str))
+    return steps if same and steps >= int(cfg["train"]["total_timesteps"]) else None
+
+
 def train_task(task: dict[str, Any]) -> dict[str, Any]:
     """Train (or resume) one run on a worker; its run directory is under ``task["runs"]``."""
     from agents.train import train
 
     t0 = time.perf_counter()
+    steps = finished_steps(task["config"], task["runs"])
+    if steps is not None:
+        return {"run": run_name(task["config"]), "timesteps": steps, "wall_s": 0.0,
+                "steps_per_s": float("nan"), "total_wall_s": time.perf_counter() - t0,
+                "skipped": "finished"}
     res = train(task["config"], out_dir=task["runs"], resume=True)
     return {"run": run_name(task["config"]), "timesteps": res.timesteps, "wall_s": res.wall_s,
             "steps_per_s": res.steps_per_s, "total_wall_s": time.perf_counter() - t0}
@@ -146,7 +169,8 @@ def train_all(cfgs: list[dict[str, Any]], opts: GridOptions, engine: Engine | No
             if isinstance(r, TaskFailure):
                 failures.append(dataclasses.replace(r, item=run_name(cfgs[k])))
                 continue
-            say(f"trained {r['run']}: {r['timesteps']} steps, {r['wall_s']:.0f} s, "
+            say(f"finished earlier: {r['run']} ({r['timesteps']} steps)" if r.get("skipped")
+                else f"trained {r['run']}: {r['timesteps']} steps, {r['wall_s']:.0f} s, "
                 f"{r['steps_per_s']:.0f} steps/s")
             done.append(r)
     if failures:

@@ -300,7 +300,7 @@ def _ray_tasks(fn: Callable[[Any], Any], items: Sequence[Any], engine: Engine,
         for i, item in enumerate(items):
             res = resources(item) if callable(resources) else resources
             ngpu = res.num_gpus or (1.0 if res.gpu_if_present and gpus > 0 else 0.0)
-            refs[remote.options(num_cpus=res.num_cpus, num_gpus=ngpu).remote(
+            refs[remote.options(num_cpus=res.num_cpus, num_gpus=ngpu, name=fn.__name__).remote(
                 fn, context, item)] = i
         pending = list(refs)
         try:

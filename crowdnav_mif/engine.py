@@ -11,8 +11,9 @@ Engines:
 - ``local`` (default): :func:`crowdnav_mif.pool.map_unordered`, a spawn pool of ``workers``
   processes that die with the parent (``workers=1``: in this process).
 - ``ray``: one Ray task per item, each requesting the CPUs and GPUs of its
-  :class:`Resources`. Without an address a local Ray of ``workers`` CPUs is started; with
-  one (``auto``, ``HOST:6379``) the driver joins that cluster. Either way ``ray.shutdown()``
+  :class:`Resources`. Without an address (and no ``$RAY_ADDRESS``) a local Ray of
+  ``workers`` CPUs is started; with one (``auto``, ``HOST:6379``) the driver joins that
+  cluster. Either way ``ray.shutdown()``
   runs in a ``finally``, after outstanding tasks are cancelled, on success, errors, Ctrl-C
   and SIGTERM. A Ray session that was already open (a notebook, a test fixture) is used
   and left open. Ray is an optional extra (``pip install 'crowdnav-mif[ray]'``), imported
@@ -265,12 +266,15 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[Any]:
     """An open Ray session (this one's if open, else started or joined and shut down after).
 
+    ``address`` None: ``$RAY_ADDRESS`` if set, else a new local Ray of ``num_cpus`` CPUs.
+
     SIGTERM raises KeyboardInterrupt inside (like Ctrl-C), so the ``finally`` runs.
     """
     ray = require_ray()
     if ray.is_initialized():
         yield ray
         return
+    address = address or os.environ.get("RAY_ADDRESS") or None  # Ray's own convention
     kw: dict[str, Any] = {"num_cpus": num_cpus} if address is None else {}
     main = threading.current_thread() is threading.main_thread()
     before = signal.getsignal(signal.SIGTERM) if main else None

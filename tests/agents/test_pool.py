@@ -92,6 +92,7 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
         pytest.skip("Ray is not installed")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(REPO), os.environ["PYTHONPATH"]])}
+    env.pop("RAY_ADDRESS", None)  # the command starts its own Ray, joins no other
     cmd = [sys.executable, "-m", "crowdnav_mif", "benchmark", "--models", "--baselines",
            "straight", "orca", "--densities", "1", "--episodes", "1000000", "--workers", "2",
            "--env-id", standin_path, "--out", str(tmp_path / "out"), "--json",
@@ -103,7 +104,7 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
         tasks: list[int] = []
         while time.monotonic() < deadline and len(tasks) < 2:  # both cells running
             assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
-            tasks = [p for p in _children(proc.pid) if "ray::guarded" in _cmdline(p)]
+            tasks = [p for p in _children(proc.pid) if "ray::run_cell_task" in _cmdline(p)]
             time.sleep(0.2)
         assert len(tasks) == 2, "the Ray tasks never started"
         started = _children(proc.pid)  # gcs, raylet, agents, workers

@@ -7,6 +7,7 @@ not a skip: real-data tests must run there.
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -42,7 +43,9 @@ def ray_session():
     mp = pytest.MonkeyPatch()
     mp.setenv("PYTHONPATH", os.pathsep.join(
         p for p in (agents_tests, os.environ.get("PYTHONPATH")) if p))
+    before = signal.getsignal(signal.SIGTERM)
     ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    signal.signal(signal.SIGTERM, before)  # ray.init's handler would outlive other tests
     try:
         yield ray
     finally:

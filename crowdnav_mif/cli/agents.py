@@ -317,9 +317,9 @@ def _benchmark(args: argparse.Namespace) -> int:
     _check_mode(args)
     if args.train:
         return _training_grid(args)
-    args.densities = args.densities or [1, 3]
-    args.episodes = args.episodes or 100
-    args.out = args.out or "benchmark_out"
+    args.densities = [1, 3] if args.densities is None else args.densities
+    args.episodes = 100 if args.episodes is None else args.episodes
+    args.out = "benchmark_out" if args.out is None else args.out
     _check_benchmark(args)
     engine = engine_of(args)
     from agents.benchmark import (
@@ -383,12 +383,16 @@ def _training_grid(args: argparse.Namespace) -> int:
     except yaml.YAMLError as exc:
         raise CLIError(f"--eval-env is not YAML: {exc}") from None
     opts = GridOptions(
-        setups=args.setups or GridOptions().setups, densities=args.densities or [3],
+        setups=GridOptions().setups if args.setups is None else args.setups,
+        densities=[3] if args.densities is None else args.densities,
         eval_densities=args.eval_densities, seeds=args.seeds, steps=args.steps,
-        envs=args.envs, assign=args.assign, episodes=args.episodes or 500,
+        envs=args.envs, assign=args.assign,
+        episodes=500 if args.episodes is None else args.episodes,
         baselines=args.baselines, env_id=args.env_id,
-        parallel=args.workers or os.cpu_count() or 1, runs=args.runs,
-        out=args.out or "results/benchmark", ship=args.ship, eval_env=eval_env,
+        parallel=(os.cpu_count() or 1) if args.workers is None else args.workers,
+        runs=args.runs,
+        out="results/benchmark" if args.out is None else args.out, ship=args.ship,
+        eval_env=eval_env,
         skip_train=args.skip_train, train_only=args.train_only, final=args.final)
     try:
         opts.check()

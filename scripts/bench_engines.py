@@ -41,6 +41,10 @@ def records(out: Path) -> dict[str, str]:
             for p in sorted((out / "cells").glob("*.json"))}
 
 
+def _caches(root: Path) -> list[str]:
+    return sorted(p.name for p in root.glob("forecasts/*") if not p.name.startswith("."))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", required=True, help="scratch folder (caches and outputs)")
@@ -59,11 +63,13 @@ def main() -> int:
                                               str(args.workers), "--engine", engine,
                                               "--no-progress"], env_e)
     env["CROWDNAV_MIF_CACHE"] = str(out / "cache-local")
+    doc["caches_before"] = _caches(out / "cache-local")
     for engine in ("local", "ray"):
         doc[f"benchmark_{engine}"] = timed([*cli, "benchmark", *GRID, "--episodes",
                                             str(args.episodes), "--workers", str(args.workers),
                                             "--engine", engine, "--out", str(out / engine),
                                             "--json"], env)
+    doc["caches_after"] = _caches(out / "cache-local")  # none built inside the cells
     a, b = records(out / "local"), records(out / "ray")
     doc["cells"] = len(a)
     doc["same_cell_keys"] = sorted(a) == sorted(b)

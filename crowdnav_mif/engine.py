@@ -161,8 +161,9 @@ class TaskContext:
 
     Attributes:
         cwd: the driver's working directory (absolute).
-        data_dir: the driver's data directory, None when it has no track files.
-        data_digest: :func:`tracks_digest` of ``data_dir``.
+        data_dir: the driver's data directory (asked for, or the default one holding track
+            files); None: neither.
+        data_digest: :func:`tracks_digest` of ``data_dir`` ("" without track files).
         cache_dir: ``$CROWDNAV_MIF_CACHE`` of the driver, None when unset.
     """
 
@@ -174,9 +175,16 @@ class TaskContext:
     @classmethod
     def capture(cls) -> TaskContext:
         """This process's paths (call in the driver)."""
-        from crowdnav_mif.paths import CACHE_ENV, data_configured, resolve_data_dir
+        from crowdnav_mif.paths import (
+            CACHE_ENV,
+            data_configured,
+            data_requested,
+            resolve_data_dir,
+        )
 
-        data = str(resolve_data_dir().resolve()) if data_configured() else None
+        # asked for (even if empty: the worker then fails as the driver would) or found
+        data = str(resolve_data_dir().resolve()) if data_requested() or data_configured() \
+            else None
         cache = os.environ.get(CACHE_ENV)
         return cls(cwd=os.getcwd(), data_dir=data,
                    data_digest=tracks_digest(data) if data else "",
@@ -195,7 +203,7 @@ class TaskContext:
                 os.environ.pop(var, None)
             else:
                 os.environ[var] = value
-        if self.data_dir is not None:
+        if self.data_digest:
             here = tracks_digest(self.data_dir) if os.path.isdir(self.data_dir) else "absent"
             if here != self.data_digest:
                 raise EngineError(f"track files at {self.data_dir} on {socket.gethostname()} "

@@ -394,6 +394,9 @@ def _training_grid(args: argparse.Namespace) -> int:
         out="results/benchmark" if args.out is None else args.out, ship=args.ship,
         eval_env=eval_env,
         skip_train=args.skip_train, train_only=args.train_only, final=args.final)
+    from agents.baselines import BASELINES
+
+    check_names("--baselines", args.baselines, BASELINES)
     try:
         opts.check()
     except ValueError as exc:

@@ -211,10 +211,14 @@ class TaskContext:
                                   f"{self.data_digest[:12]})")
 
 
-def guarded(fn: Callable[[Any], Any], context: TaskContext, item: Any) -> Any:
-    """Run ``fn(item)`` under ``context`` in a worker; an exception becomes a TaskFailure."""
+def guarded(fn: Callable[[Any], Any], context: TaskContext | None, item: Any) -> Any:
+    """Run ``fn(item)`` under ``context`` in a worker; an exception becomes a TaskFailure.
+
+    ``context`` None: in the driver itself, whose paths are the context.
+    """
     try:
-        context.apply()
+        if context is not None:
+            context.apply()
         return fn(item)
     except Exception as exc:  # reported by the driver with the item; the others go on
         return TaskFailure(error=f"{type(exc).__name__}: {exc}",
@@ -250,9 +254,9 @@ def run_tasks(
 
 def _local_tasks(fn: Callable[[Any], Any], items: Sequence[Any], workers: int,
                  context: TaskContext) -> Iterator[tuple[int, Any]]:
-    if workers == 1:
+    if workers == 1:  # in this process: its paths are the context already
         for i, item in enumerate(items):
-            yield i, _indexed(guarded(fn, context, item), i, item)
+            yield i, _indexed(guarded(fn, None, item), i, item)
         return
     from crowdnav_mif.pool import map_unordered
 

@@ -92,6 +92,10 @@ class GridOptions:
         for name in ("steps", "envs", "episodes", "parallel"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name, low in (("densities", 1), ("eval_densities", 1), ("seeds", 0)):
+            bad = [v for v in getattr(self, name) or [] if int(v) < low]
+            if bad:
+                raise ValueError(f"{name} must be >= {low}, got {bad[0]}")
         if not isinstance(self.eval_env, dict):
             raise ValueError(f"eval_env must be a mapping, got {self.eval_env!r}")
 

@@ -28,6 +28,8 @@ def test_setups_name_shipped_configs():
     assert all(resolve_config_path(c).is_file() for c in SETUP_CONFIG.values())
     with pytest.raises(ValueError, match="unknown setup 'nope' \\(known: none, cv, "):
         GridOptions(setups=["nope"]).check()
+    with pytest.raises(ValueError, match="eval_densities must be >= 1, got 0"):
+        GridOptions(eval_densities=[3, 0]).check()
 
 
 def test_train_grid_on_ray_then_resumed_by_the_script(ray_session, standin_path, tmp_path,

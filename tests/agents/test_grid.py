@@ -61,3 +61,22 @@ def test_mode_flags_are_checked(capsys):
     assert "--planners does not apply to --train" in capsys.readouterr().err
     assert main(["benchmark", "--seeds", "1"]) == 1
     assert "--seeds needs --train" in capsys.readouterr().err
+
+
+def test_training_resources_come_from_the_config():
+    from agents.grid import training_resources
+
+    def res(**over):
+        cfg = {"train": {"n_envs": 4, "vec_env": "subproc", "torch_threads": 1},
+               "ppo": {"device": "cpu"}}
+        for key, value in over.items():
+            part, name = key.split("__")
+            cfg[part][name] = value
+        return training_resources({"config": cfg})
+
+    assert (res().num_cpus, res().num_gpus, res().gpu_if_present) == (4.0, 0.0, False)
+    assert res(train__vec_env="dummy").num_cpus == 1.0
+    assert res(train__vec_env="dummy", train__torch_threads=3).num_cpus == 3.0
+    assert res(ppo__device="cuda:0").num_gpus == 1.0
+    auto = res(ppo__device="auto")
+    assert auto.num_gpus == 0.0 and auto.gpu_if_present

@@ -7,6 +7,7 @@ not a skip: real-data tests must run there.
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,33 @@ def data_dir() -> Path:
             pytest.fail(msg + " but CROWDNAV_MIF_REQUIRE_DATA is set")
         pytest.skip(msg)
     return path
+
+
+@pytest.fixture(scope="session")
+def ray_session():
+    """One local Ray for the session (2 CPUs, no dashboard), shut down at its end.
+
+    Its workers inherit this environment, with the stand-in env (tests/agents) on
+    PYTHONPATH. Skips without Ray, fails under CROWDNAV_MIF_REQUIRE_RAY (CI).
+    """
+    try:
+        import ray
+    except ImportError:
+        if os.environ.get("CROWDNAV_MIF_REQUIRE_RAY"):
+            pytest.fail("Ray is not installed but CROWDNAV_MIF_REQUIRE_RAY is set")
+        pytest.skip("Ray is not installed (pip install 'crowdnav-mif[ray]')")
+    agents_tests = str(Path(__file__).resolve().parent / "agents")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (agents_tests, os.environ.get("PYTHONPATH")) if p))
+    before = signal.getsignal(signal.SIGTERM)
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    signal.signal(signal.SIGTERM, before)  # ray.init's handler would outlive other tests
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+        mp.undo()
 
 
 @pytest.fixture(autouse=True)

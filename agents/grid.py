@@ -37,6 +37,10 @@ from crowdnav_mif.engine import Engine, GridError, Resources, TaskFailure, run_t
 SETUP_CONFIG: dict[str, str] = {
     "none": "ppo_none", "cv": "ppo_cv", "mif-ilm": "ppo_mif_ilm",
     "mif-wlstm": "ppo_mif_wlstm", "oracle": "ppo_oracle",
+    # no forecast in the observation, prediction-aware reward from the oracle (the control)
+    "oracle-reward": "ppo_oracle_reward",
+    # PPO corrects the forecast-driven planner's velocity (agents.residual)
+    "residual-cv": "ppo_residual_cv", "residual-mif-wlstm": "ppo_residual_mif_wlstm",
 }
 
 
@@ -49,8 +53,9 @@ class GridOptions:
         densities: training densities (one run per setup, density and seed).
         eval_densities: densities every model is evaluated at (None: its own).
         seeds: training seeds.
-        steps: env steps per training run.
-        envs: envs per training run.
+        steps: env steps per training run (None: each setup's ``train.total_timesteps``).
+        envs: envs per training run, stepped in one process (None: each setup's
+            ``train.n_envs`` and ``train.vec_env``).
         assign: extra dotted config overrides of every run (``KEY=VALUE``).
         episodes: benchmark episodes per cell.
         baselines: non-learned baselines benchmarked beside the models.
@@ -69,8 +74,8 @@ class GridOptions:
     densities: list[int] = field(default_factory=lambda: [3])
     eval_densities: list[int] | None = None
     seeds: list[int] = field(default_factory=lambda: [0])
-    steps: int = 100_000
-    envs: int = 1
+    steps: int | None = None
+    envs: int | None = None
     assign: list[str] = field(default_factory=list)
     episodes: int = 500
     baselines: list[str] = field(default_factory=lambda: ["stay", "straight", "orca"])
@@ -90,7 +95,7 @@ class GridOptions:
         if unknown:
             raise ValueError(f"unknown setup '{unknown[0]}' (known: {', '.join(SETUP_CONFIG)})")
         for name in ("steps", "envs", "episodes", "parallel"):
-            if int(getattr(self, name)) < 1:
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         for name, low in (("densities", 1), ("eval_densities", 1), ("seeds", 0)):
             bad = [v for v in getattr(self, name) or [] if int(v) < low]
@@ -102,10 +107,13 @@ class GridOptions:
 
 def configs(opts: GridOptions) -> list[dict[str, Any]]:
     """The resolved agent config of every run, densities first (x3 is the headline)."""
+    fixed = [f"env_id={opts.env_id}", "train.progress_bar=false"]
+    if opts.steps is not None:  # else each setup's own budget (train.total_timesteps)
+        fixed.append(f"train.total_timesteps={opts.steps}")
+    if opts.envs is not None:  # else each setup's own layout (train.n_envs, train.vec_env)
+        fixed += [f"train.n_envs={opts.envs}", "train.vec_env=dummy"]
     return [load_agent_config(SETUP_CONFIG[setup], assignments=[
-        f"env.density={d}", f"seed={s}", f"train.total_timesteps={opts.steps}",
-        f"train.n_envs={opts.envs}", "train.vec_env=dummy", f"env_id={opts.env_id}",
-        "train.progress_bar=false", *opts.assign])
+        f"env.density={d}", f"seed={s}", *fixed, *opts.assign])
         for d in opts.densities for setup in opts.setups for s in opts.seeds]
 
 
@@ -117,7 +125,8 @@ def training_resources(task: dict[str, Any]) -> Resources:
     """
     cfg = task["config"]
     tr = cfg["train"]
-    procs = int(tr["n_envs"]) if tr["vec_env"] == "subproc" else 1
+    procs = {"subproc": int(tr["n_envs"]), "sharded": int(tr.get("n_workers", 2))}.get(
+        tr["vec_env"], 1)
     device = str(cfg["ppo"].get("device", "cpu"))
     return Resources(num_cpus=float(max(procs, int(tr.get("torch_threads", 1)))),
                      num_gpus=1.0 if device.startswith("cuda") else 0.0,

@@ -31,8 +31,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-densities", nargs="+", type=int, default=None,
                    help="densities every model is evaluated at (default: its own)")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
-    p.add_argument("--steps", type=int, default=100_000, help="env steps per training run")
-    p.add_argument("--envs", type=int, default=1, help="envs per training run")
+    p.add_argument("--steps", type=int, default=None,
+                   help="env steps per training run (default: each setup's config)")
+    p.add_argument("--envs", type=int, default=None,
+                   help="envs per training run, in one process (default: the config's layout)")
     p.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
                    help="extra config override for every run")
     p.add_argument("--episodes", type=int, default=500, help="benchmark episodes per cell")

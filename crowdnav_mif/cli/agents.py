@@ -119,7 +119,7 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
 
 
 #: flags of the training grid only: dest -> default
-_TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": 100_000, "envs": 1, "assign": [],
+_TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": None, "envs": None, "assign": [],
                "runs": "runs/benchmark", "ship": "agents/policies", "eval_densities": None,
                "eval_env": "{}", "skip_train": False, "train_only": False, "final": False}
 #: flags of the evaluation-only benchmark: dest -> default
@@ -136,8 +136,10 @@ def _register_training_grid(p: argparse.ArgumentParser) -> None:
                    help="setups to train, names of agents.grid.SETUP_CONFIG (default: none cv "
                    "mif-wlstm oracle)")
     g.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds")
-    g.add_argument("--steps", type=int, default=100_000, help="env steps per training run")
-    g.add_argument("--envs", type=int, default=1, help="envs per training run")
+    g.add_argument("--steps", type=int, default=None,
+                   help="env steps per training run (default: each setup's config)")
+    g.add_argument("--envs", type=int, default=None,
+                   help="envs per training run, in one process (default: the config's layout)")
     g.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
                    help="extra config override of every run (repeatable)")
     g.add_argument("--runs", default="runs/benchmark", help="training run directories")

@@ -14,7 +14,7 @@ from agents.grid import SETUP_CONFIG, GridOptions
 from crowdnav_mif.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
-TINY = ["--setups", "none", "--seeds", "0", "1", "--densities", "2", "--steps", "64",
+TINY = ["--setups", "none", "--seeds", "0", "1", "--densities", "2", "--steps", "64", "--envs", "1",
         "--env-id", STANDIN, "--episodes", "2", "--baselines", "straight", "--ship", "ship",
         "--runs", "runs", "--out", "out", "--set", "ppo.n_steps=64", "--set",
         "ppo.batch_size=64", "--set", "ppo.n_epochs=1", "--set", "train.tensorboard=false",

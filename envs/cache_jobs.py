@@ -58,6 +58,7 @@ def plan_jobs(
         ValueError: the config does not use cached forecasts, or an unknown day.
     """
     from .crowdnav_env import CrowdNavForumEnv
+    from .episode import forecast_predictor_config
     from .forecast_cache import CachedSource
 
     jobs: list[CacheJob] = []
@@ -80,7 +81,8 @@ def plan_jobs(
             m = members[day.day]
             jobs.append(CacheJob(
                 day=day, members=m, split=split, predictor=obs["predictor"],
-                predictor_config=dict(obs["predictor_config"]), spec=env.spec_f,
+                predictor_config=forecast_predictor_config(obs, env.spec_f.top_n),
+                spec=env.spec_f,
                 path=cache_path(day, src.predictor, env.spec_f, m, split),
                 points=int(sum(day.tracks[k].n for k in m.tolist())),
             ))

@@ -107,8 +107,10 @@ class CrowdNavForumEnv(gym.Env):
     - ``pedestrians`` (K, 4): relative x, y [m], vx, vy [m/s] of the K nearest (default 6),
       nearest first; ``pedestrians_mask`` (K,): 1 present, 0 padding.
     - ``forecast`` (K, N, H, 2): predicted positions relative to the robot at H horizon
-      points (default 8 over 4 s) for the top-N intentions (default 3); ``forecast_prob``
-      (K, N); ``belief`` (K, 34). Dropped with ``observation.predictor = "none"``.
+      points (default 8 over 4 s) for the top-N intentions (default 3; an intention
+      predictor is asked for at least N distinct ones, ``observation.distinct_intentions``);
+      ``forecast_prob`` (K, N); ``belief`` (K, 34). Dropped with
+      ``observation.predictor = "none"``.
 
     ## Rewards
     Named terms, weights in ``config["rewards"]``, each weighted term in
@@ -143,7 +145,9 @@ class CrowdNavForumEnv(gym.Env):
     reset ``info["data_source"]`` say which crowd is replayed.
 
     ## Version History
-    - v0: initial version.
+    - v0: initial version. Forecast slots of an intention predictor hold N distinct
+      intentions (``observation.distinct_intentions``, default true; before: the MIF's
+      ``nti`` 1 left slots 2..N as padding after the first filter iteration).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 5}
@@ -231,6 +235,9 @@ class CrowdNavForumEnv(gym.Env):
                 "horizon_s": 4.0,  # [s] forecast horizon
                 "n_points": 8,  # horizon points H
                 "top_n": 3,  # intention trajectories N per pedestrian
+                # ask an intention predictor (MIF: nti) for at least top_n intentions, so the
+                # N slots are N distinct intentions; False: the predictor's own nti
+                "distinct_intentions": True,
                 "forecast_mode": "auto",  # "auto" (cached on replay) | "cached" | "online"
                 "forecast_seed": 0,  # rng seed of the cached predictor run
             },

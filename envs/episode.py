@@ -145,6 +145,9 @@ def validate_config(c: dict[str, Any]) -> None:
             f"env config 'observation.forecast_mode' must be one of {_FORECAST_MODES}, "
             f"got {o['forecast_mode']!r}"
         )
+    if not isinstance(o["distinct_intentions"], bool):
+        raise ConfigError("env config 'observation.distinct_intentions' must be true or false, "
+                          f"got {o['distinct_intentions']!r}")
     if not isinstance(o["predictor"], str):
         raise ConfigError("env config 'observation.predictor' must be a predictor name")
     if not (isinstance(o["modules"], (list, tuple))
@@ -217,6 +220,29 @@ def _synthetic_tracks(s: dict[str, Any]) -> list[Track]:
     return _SYNTH_MEMO[key]
 
 
+def forecast_predictor_config(o: dict[str, Any], top_n: int) -> dict[str, Any]:
+    """The ``make_predictor`` config of the forecast module's predictor.
+
+    With ``observation.distinct_intentions`` (the default) a predictor that has an ``nti``
+    option (the MIF: how many top intentions it forecasts) is asked for at least ``top_n``,
+    so the N forecast slots hold N distinct intentions; with ``nti`` 1 the slots after the
+    first would be zero-probability padding once the filter has run. False keeps the
+    predictor's own ``nti`` (the observations of agents trained before this option).
+
+    Raises:
+        KeyError: unknown predictor name.
+    """
+    from crowdnav_mif.predictors import predictor_class
+    from crowdnav_mif.predictors.base import predictor_defaults
+
+    config = dict(o["predictor_config"])
+    name = o["predictor"]
+    if not o["distinct_intentions"] or "nti" not in predictor_class(name).default_config():
+        return config
+    nti = int(config.get("nti", predictor_defaults(name)["nti"]))
+    return {**config, "nti": max(nti, int(top_n))}
+
+
 def make_forecast_source(
     o: dict[str, Any], spec: ForecastSpec, crowd: ReplayCrowd
 ) -> CachedSource | OnlineSource | OracleSource | None:
@@ -229,7 +255,7 @@ def make_forecast_source(
     from crowdnav_mif.predictors import make_predictor
 
     try:
-        predictor = make_predictor(name, **o["predictor_config"])
+        predictor = make_predictor(name, **forecast_predictor_config(o, spec.top_n))
     except KeyError as exc:
         raise ConfigError(f"env config 'observation.predictor': {exc.args[0]}") from exc
     mode = o["forecast_mode"]

@@ -320,6 +320,11 @@ def predictor_class(name: str) -> type[Predictor]:
     return cls
 
 
+def predictor_defaults(name: str) -> dict[str, Any]:
+    """The config ``make_predictor(name)`` starts from: class defaults and the name's preset."""
+    return {**predictor_class(name).default_config(), **_PRESETS.get(name, {})}
+
+
 def make_predictor(name: str, **config: Any) -> Predictor:
     """Build the predictor registered as ``name`` with config overrides."""
     cls = predictor_class(name)

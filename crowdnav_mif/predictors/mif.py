@@ -20,8 +20,11 @@ Forecasts (:meth:`predict`) use the whole history ``x_{1:t}`` and the particles 
 ``nti`` most probable intentions (1, 3 or 34). The prediction always has ``M`` samples: the
 selected particles with equal weights, then zero-weight copies of them as padding (``nti``
 = 34 returns every particle). Before a pedestrian's first filter iteration (fewer than
-``t_f + warmup`` points) the belief is the prior and forecasts come from *all* particles,
-whatever ``nti`` (a top-k of a uniform belief would be an arbitrary pick).
+``t_f + warmup`` points) the belief is the prior; ``early_forecast`` says what is forecast
+then: ``"all"`` particles whatever ``nti`` (the paper algorithm: a top-k of a uniform
+belief would be an arbitrary pick) or ``"kept"``, the particles of the prior's top-``nti``
+intentions only (the tuned algorithm, whose empirical prior ranks the regions; the other
+particles would get no weight in the prediction, so forecasting them is wasted).
 
 Speed (the MIF runs inside an RL loop): every filter iteration makes *one* motion-model
 call for all due pedestrians, and every :meth:`predict` one call for all present ones.
@@ -73,14 +76,17 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 #: MIF"; chosen on the validation split).
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
-              "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0},
+              "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
+              "early_forecast": "all"},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
-              "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0},
+              "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
+              "early_forecast": "kept"},
 }
 TIME_TO_GO = ("heuristic", "learned")
 GOAL_SAMPLING = ("uniform", "empirical")
 INTENTION_PRIOR = ("uniform", "empirical")
 ANCHORS = ("cv", "lstm")
+EARLY_FORECAST = ("all", "kept")
 
 
 def make_motion_model(
@@ -223,6 +229,9 @@ class MIFPredictor(Predictor):
             # ``prior_uniform_share`` of the uniform prior
             "intention_prior": None,
             "prior_uniform_share": 0.5,
+            # forecasts before a pedestrian's first filter iteration: "all" particles
+            # (paper) | "kept" = only those of the prior's top-``nti`` intentions
+            "early_forecast": None,
         }
 
     @staticmethod
@@ -235,7 +244,8 @@ class MIFPredictor(Predictor):
             if c[key] is None:
                 c[key] = value
         for key, allowed in (("time_to_go", TIME_TO_GO), ("goal_sampling", GOAL_SAMPLING),
-                             ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS)):
+                             ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS),
+                             ("early_forecast", EARLY_FORECAST)):
             if c[key] not in allowed:
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
         if not float(c["anchor_confidence"]) >= 0:
@@ -419,13 +429,25 @@ class MIFPredictor(Predictor):
 
     # --- forecasts ---------------------------------------------------------------------------
 
+    def top_intentions(self, pid: int, k: int) -> np.ndarray:
+        """The ``k`` most probable intentions of ``pid``, best first, shape (k,).
+
+        Ranked by the belief; ties (e.g. before the first iteration, or between mutants of
+        one particle each) by the intention prior, then by the lower index.
+        """
+        return self._top(self._state[int(pid)], k)
+
+    def _top(self, st: ParticleState, k: int) -> np.ndarray:
+        prior = self.prior if self.prior is not None else np.zeros(N_INTENTIONS)
+        return np.lexsort((np.arange(N_INTENTIONS), -prior, -st.belief))[:k]
+
     def _selected(self, st: ParticleState) -> np.ndarray:
         """Indices of the particles to forecast (top-``nti`` intentions, or all)."""
         nti = int(self.config["nti"])
-        if st.iterations == 0 or nti >= N_INTENTIONS:
+        early_all = st.iterations == 0 and self.config["early_forecast"] == "all"
+        if early_all or nti >= N_INTENTIONS:
             return np.arange(self.n_samples)
-        top = np.argsort(-st.belief, kind="stable")[:nti]
-        return np.flatnonzero(np.isin(st.intention, top))
+        return np.flatnonzero(np.isin(st.intention, self._top(st, nti)))
 
     def predict(self, horizon: int) -> Prediction:
         """Forecast ``horizon`` steps; cached until the next update (it draws goals)."""

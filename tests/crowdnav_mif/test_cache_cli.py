@@ -101,3 +101,27 @@ def test_build_in_two_worker_processes(data: Path, capsys: pytest.CaptureFixture
     assert [r["built"] for r in doc["caches"]] == [True, True]
     assert main(["cache", "info", "--verify", "--json"]) == 0
     assert {r["status"] for r in json.loads(capsys.readouterr().out)["caches"]} == {"verified"}
+
+
+def test_mif_cache_holds_distinct_intentions_and_is_the_envs(data: Path, capsys):
+    """The planned job asks the MIF for top_n intentions; the env then loads that cache."""
+    from envs.cache_jobs import plan_jobs
+    from envs.cache_store import verify
+    from envs.crowdnav_env import CrowdNavForumEnv
+
+    cfg = {"data": str(data), "split": "test", "observation": {"predictor": "mif-ilm"}}
+    (job,) = plan_jobs(cfg, ["test"])
+    assert job.predictor_config == {"nti": 3}
+    env = CrowdNavForumEnv(cfg)
+    assert env.forecaster.predictor.config["nti"] == 3
+    assert main(["cache", "build", "--predictor", "mif-ilm", "--data", str(data), "--split",
+                 "test", "--workers", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["caches"][0]["path"] == str(job.path)
+    assert verify(job.path)[0] is not None
+    cache = env.forecaster.day_cache(env.crowd_source.days[0], progress=False)
+    label, prob = cache.frame(0, len(cache.ped)).label, cache.frame(0, len(cache.ped)).prob
+    for lab, p in zip(label, prob, strict=True):
+        used = lab[p > 0]
+        assert len(set(used.tolist())) == len(used)
+    assert ((prob > 0).sum(1) > 1).mean() > 0.5  # slots 2..3 filled, not padding
+    assert "building" not in capsys.readouterr().err  # the env took the built cache

@@ -118,3 +118,47 @@ def test_crowd_splits_are_disjoint(small_tracks):
     by_day = ReplayCrowd(small_tracks, split="test", spec=type(train.spec)(mode="by-day",
                                                                            test_days=("T2",)))
     assert {d.day for d, m in zip(by_day.days, by_day._members, strict=True) if len(m)} == {"T2"}
+
+
+def _slots(env, n=120):
+    """(label, prob) of the online source's summary rows at every forecast step."""
+    env.reset(seed=3)
+    rows = []
+    for _ in range(n):
+        _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
+        block = env.forecaster._block
+        rows.append((block.label[:-1].copy(), block.prob[:-1].copy()))
+        if term or trunc:
+            env.reset()
+    return rows
+
+
+def test_forecast_slots_hold_distinct_intentions(small_crowd):
+    filled = {}
+    for distinct in (True, False):
+        obs_cfg = {"predictor": "mif-ilm", "forecast_mode": "online",
+                   "predictor_config": {"nti": 1}, "distinct_intentions": distinct}
+        env = CrowdNavForumEnv({"density": 2, "observation": obs_cfg}, crowd=small_crowd)
+        assert env.forecaster.predictor.config["nti"] == (3 if distinct else 1)
+        filled[distinct] = 0
+        for label, prob in _slots(env):
+            for lab, p in zip(label, prob, strict=True):
+                used = lab[p > 0]
+                assert len(set(used.tolist())) == len(used)  # never one intention twice
+                filled[distinct] += int(len(used) > 1)
+    # nti 1 fills slots 2..3 only before the first iteration (the paper algorithm's early
+    # forecast keeps all particles); distinct intentions after it too
+    assert filled[True] > 2 * filled[False] > 0
+
+
+def test_distinct_intentions_config_is_checked_and_leaves_other_predictors(small_crowd):
+    from crowdnav_mif.config import ConfigError
+    from envs.episode import forecast_predictor_config
+
+    with pytest.raises(ConfigError, match="'observation.distinct_intentions' must be true"):
+        CrowdNavForumEnv({"observation": {"distinct_intentions": "yes"}}, crowd=small_crowd)
+    o = CrowdNavForumEnv.default_config()["observation"]
+    assert forecast_predictor_config({**o, "predictor": "cv"}, 3) == {}
+    mif = {**o, "predictor": "mif-wlstm", "predictor_config": {"goal_slots": 1}}
+    assert forecast_predictor_config(mif, 3) == {"goal_slots": 1, "nti": 3}
+    assert forecast_predictor_config({**mif, "predictor_config": {"nti": 34}}, 3) == {"nti": 34}

@@ -67,6 +67,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override the algorithm's goal sampling")
     p.add_argument("--anchor-steps", type=int, default=None, metavar="N",
                    help="override the algorithm's CV anchoring [steps] (0 = off)")
+    p.add_argument("--chunks", type=int, default=1, metavar="N",
+                   help="resumable: the filtering part in N interleaved chunks of the tracks, "
+                   "each saved under OUT/chunks/ when done; a rerun reuses them (default 1)")
+    p.add_argument("--chunk-limit", type=int, default=None, metavar="K",
+                   help="tables from the first K chunks only (a partial result, so labelled)")
     add_data_flag(p)
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -83,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         check_number("--taus", t, 0.0, low_ok=False)
     for flag, val in (("--concurrency", args.concurrency), ("--stride", args.stride),
                       ("--threads", args.threads), ("--workers", args.workers),
-                      ("--goal-slots", args.goal_slots),
+                      ("--goal-slots", args.goal_slots), ("--chunks", args.chunks),
+                      ("--chunk-limit", args.chunk_limit),
                       ("--filter-goal-slots", args.filter_goal_slots)):
         check_number(flag, val, 1)
     if not args.models and not args.baselines:
@@ -107,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
             ("algorithm", args.algorithm), ("time_to_go", args.time_to_go),
             ("goal_sampling", args.goal_sampling), ("anchor_steps", args.anchor_steps))
             if v is not None},
+        chunks=args.chunks, chunk_limit=args.chunk_limit,
     )
     doc = run_all(cfg, Path(args.out), args.data)
     if args.json:

@@ -40,6 +40,9 @@ class EvalConfig:
         wlstm_weights: directory with wlstm_{0,25,50,75}.pt (None = the shipped weights).
         mif_options: further MIF config (``algorithm``, ``time_to_go``, ``goal_sampling``,
             ``anchor_steps``); empty = each predictor's defaults.
+        chunks: > 1 = the filtering part in that many interleaved chunks, each saved under
+            ``<out>/chunks/`` when done and reused by a rerun (:mod:`.chunks`).
+        chunk_limit: use only the first N chunks (a partial result, labelled as such).
     """
 
     split: str = "test"
@@ -58,6 +61,8 @@ class EvalConfig:
     workers: int = 2
     wlstm_weights: str | None = None
     mif_options: dict[str, Any] = field(default_factory=dict)
+    chunks: int = 1
+    chunk_limit: int | None = None
     notes: list[str] = field(default_factory=list)
 
 
@@ -188,7 +193,7 @@ def run_all(cfg: EvalConfig, out: Path, data: str | None = None) -> dict[str, An
         # the resolved config of every predictor (algorithm choices, digests) with the results
         doc["predictors"] = {k: p.cache_key() for k, p in preds.items()}
     if "filter" in cfg.parts:
-        run = _run_filter(cfg, tracks, preds, doc)
+        run = _run_filter(cfg, tracks, preds, doc, out)
         sections += _filter_sections(cfg, run, preds, doc, out)
     if "figures" in cfg.parts:
         from crowdnav_mif.evaluation import plots
@@ -201,13 +206,18 @@ def run_all(cfg: EvalConfig, out: Path, data: str | None = None) -> dict[str, An
     return doc
 
 
-def _run_filter(cfg: EvalConfig, tracks: Sequence, preds: dict, doc: dict) -> FilterRun:
+def _run_filter(
+    cfg: EvalConfig, tracks: Sequence, preds: dict, doc: dict, out: Path
+) -> FilterRun:
     spec = WindowSpec(stride=cfg.stride)
-    bar, upd = _progress(len(tracks), "filtering")
     t0 = time.perf_counter()
-    run = run_filtering_parallel(tracks, preds, spec, cfg.seed, cfg.concurrency, cfg.workers,
-                                 upd)
-    bar.close()
+    if cfg.chunks > 1:
+        run = _run_chunked(cfg, tracks, preds, spec, doc, out)
+    else:
+        bar, upd = _progress(len(tracks), "filtering")
+        run = run_filtering_parallel(tracks, preds, spec, cfg.seed, cfg.concurrency,
+                                     cfg.workers, upd)
+        bar.close()
     doc["seconds"]["filter"] = time.perf_counter() - t0
     doc["seconds"]["per_predictor_cpu_sum"] = run.seconds
     doc["windows"] = {"tracks": run.n_tracks, "windows": run.n_windows,
@@ -215,6 +225,26 @@ def _run_filter(cfg: EvalConfig, tracks: Sequence, preds: dict, doc: dict) -> Fi
     doc["aggregate"] = [
         {"key": list(r.pop("key")), **r} for r in run.acc.as_rows()
     ]
+    return run
+
+
+def _run_chunked(
+    cfg: EvalConfig, tracks: Sequence, preds: dict, spec: WindowSpec, doc: dict, out: Path
+) -> FilterRun:
+    """The resumable chunked filtering part; a partial run is noted in ``cfg.notes``."""
+    from crowdnav_mif.evaluation.chunks import run_filtering_chunked
+
+    n = cfg.chunks if cfg.chunk_limit is None else min(cfg.chunk_limit, cfg.chunks)
+    bar, upd = _progress(sum(len(tracks[k::cfg.chunks]) for k in range(n)), "filtering")
+    run, used = run_filtering_chunked(tracks, preds, spec, cfg.seed, cfg.concurrency,
+                                      cfg.workers, cfg.chunks, out / "chunks",
+                                      cfg.chunk_limit, upd)
+    bar.close()
+    doc["chunks"] = {"used": used, "of": cfg.chunks, "partial": used < cfg.chunks}
+    if used < cfg.chunks:
+        cfg.notes.append(f"PARTIAL: {used} of {cfg.chunks} interleaved chunks of the split "
+                         f"({run.n_tracks} of {len(tracks)} tracks); rerun without "
+                         "--chunk-limit to complete (finished chunks are reused)")
     return run
 
 
@@ -235,6 +265,9 @@ def _filter_sections(cfg, run, preds, doc, out):
         doc[fname] = rows
     note = (f"{run.n_windows} windows on {run.n_tracks} {cfg.split} tracks (cuts at 22, 32, ... "
             "observed points, 20 future steps; IEA at the last window of each track).")
+    if doc.get("chunks", {}).get("partial"):
+        c = doc["chunks"]
+        note = f"PARTIAL ({c['used']} of {c['of']} interleaved chunks of the split): {note}"
     return [
         ("Table I: 20-step forecasts (mean over samples)", note, t1),
         ("Table II: MIF parametric study, 20 steps", note, t2),

@@ -107,6 +107,18 @@ class Accumulator:
                 for i in range(3):
                     cur[i] += acc[i]
 
+    def to_json(self) -> list[list[Any]]:
+        """The raw sums as JSON-ready ``[key, {metric: [n, sum, sum of squares]}]`` pairs."""
+        return [[list(key), d] for key, d in self._s.items()]
+
+    @staticmethod
+    def from_json(rows: list[list[Any]]) -> Accumulator:
+        """The accumulator :meth:`to_json` wrote (keys back to tuples)."""
+        acc = Accumulator()
+        for key, d in rows:
+            acc._s[tuple(key)] = {m: [float(x) for x in v] for m, v in d.items()}
+        return acc
+
     def as_rows(self) -> list[dict[str, Any]]:
         """One dict per key: the key fields, ``n`` and the mean of every metric."""
         out = []

@@ -115,3 +115,24 @@ def test_cli_quick_run(data_dir, tmp_path, capsys):
     for f in ("tables.md", "table1.csv", "table2.csv", "table3.csv", "long_horizon.csv",
               "results.json"):
         assert (out / f).is_file(), f
+
+
+@pytest.mark.realdata
+def test_cli_chunked_run_is_labelled_partial_and_resumes(data_dir, tmp_path, capsys):
+    from crowdnav_mif.cli import main
+
+    out = tmp_path / "ev"
+    args = ["eval-predictors", "--data", str(data_dir), "--split", "val", "--max-tracks", "4",
+            "--models", "ilm", "--baselines", "cv", "--taus", "10", "--imm", "on",
+            "--parts", "filter", "--workers", "1", "--out", str(out), "--json",
+            "--chunks", "2"]
+    assert main([*args, "--chunk-limit", "1"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["chunks"] == {"used": 1, "of": 2, "partial": True}
+    assert doc["windows"]["tracks"] == 2 and any("PARTIAL" in n for n in doc["notes"])
+    assert "PARTIAL (1 of 2" in (out / "tables.md").read_text()
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["chunks"]["partial"] is False and doc["windows"]["tracks"] == 4
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == ["chunk_0of2.json",
+                                                                  "chunk_1of2.json"]

@@ -3,8 +3,9 @@
 ``run_demo(out_dir)`` loads the policies shipped in ``agents/policies/`` (SB3 zips that carry
 their configs), evaluates each at the density it was trained for with the baselines and the
 ``mpc`` planner on the same few held-out episodes, writes ``demo_comparison.md`` and a GIF of
-one of those episodes chosen by a stated rule (:func:`success_gif`: by default ``mpc + cv`` on
-the first seed on which it reaches the goal), and returns a dict.
+one of those episodes chosen by a stated rule (:func:`success_gif`: by default the shipped
+``PPO + mif-wlstm`` policy on the first seed on which it reaches the goal), and returns a dict.
+Every row reads online forecasts (no day cache is built).
 """
 
 from __future__ import annotations
@@ -60,10 +61,10 @@ def record_gif(model_path: str | Path, path: str | Path, seed: int = 0,
             "collision": doc["info"]["collision"]}
 
 
-#: which row the GIF shows, first present wins: the planner with the best forecasts that start
-#: at once, then the shipped PPO policies by predictor
-SHOW_ORDER: tuple[str, ...] = ("mpc + cv", "PPO + mif-wlstm", "PPO + mif-ilm", "PPO + cv",
-                               "PPO + oracle", "PPO + none")
+#: which row the GIF shows, first present wins: the shipped PPO + MIF-WLSTM policy, its
+#: residual-on-planner variant, the planner, then the other shipped PPO policies
+SHOW_ORDER: tuple[str, ...] = ("PPO + mif-wlstm", "PPO residual + mif-wlstm", "mpc + cv",
+                               "PPO + cv", "PPO + oracle", "PPO + none")
 
 
 def _slug(label: str) -> str:
@@ -131,8 +132,7 @@ def run_demo(
             chosen by the rule it returns).
         policy_dir: folder of shipped policies (None: none). Policies trained on the
             Edinburgh days are skipped, with a note, when no data directory is configured.
-        planners: predictors whose forecasts the ``mpc`` planner reads, one row each (online
-            forecasts: no cache build).
+        planners: predictors whose forecasts the ``mpc`` planner reads, one row each.
         show: the row the GIF shows (default: see :func:`success_gif`).
 
     Returns:
@@ -163,7 +163,9 @@ def run_demo(
     cells = [baseline_cell(b, density, episodes) for b in baselines]
     online = {"observation": {"forecast_mode": "online"}}
     cells += [planner_cell(p, density, episodes, env=online) for p in planners]
-    cells += [model_cell(m, episodes) for m in models]
+    # online forecasts for the models too: a fresh machine has no day caches, and the demo
+    # must not build the MIF-WLSTM ones (an hour) for a few episodes
+    cells += [model_cell(m, episodes, env=online) for m in models]
     results = run_grid(cells, workers, progress=False)
     rows = pooled_rows(results)
     table = markdown_table(markdown_rows(rows))

@@ -59,13 +59,15 @@ def test_forecast_subset_keeps_top_intentions_and_points(data_dir):
     small = make_env(cfg["env_id"], cfg["env"], **{**obs_options(cfg), "goal_frame": False})
     full = make_env(cfg["env_id"], cfg["env"])
     assert "belief" not in small.observation_space.spaces
-    assert small.observation_space["forecast"].shape == (6 * 2 * 4 * 2,)
+    # the shipped setups: top 3 intentions at 0.5, 1, 1.5, 2, 3 and 4 s (ppo_forecast.yaml)
+    assert small.observation_space["forecast"].shape == (6 * 3 * 6 * 2,)
     o, _ = small.reset(seed=3)
     f, _ = full.reset(seed=3)
     assert small.observation_space.contains(o)
-    ref = f["forecast"].reshape(6, 3, 8, 2)[:, :2, [1, 3, 5, 7]].ravel()
+    ref = f["forecast"].reshape(6, 3, 8, 2)[:, :3, [0, 1, 2, 3, 5, 7]].ravel()
     assert np.array_equal(o["forecast"], ref)
-    assert np.array_equal(o["forecast_prob"], f["forecast_prob"].reshape(6, 3)[:, :2].ravel())
+    assert np.array_equal(o["forecast_prob"], f["forecast_prob"].reshape(6, 3)[:, :3].ravel())
+    assert small.observation_space["forecast_approach"].shape == (6 * 3 * 4,)
 
 
 def test_goal_frame_constant_forward_action_is_straight_to_goal(data_dir):

@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 
-class ForecastSubset(gym.ObservationWrapper):
+class ForecastSubset(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Keep the first ``top_n`` intention slots and the horizon ``points`` of the forecast.
 
     Args:
@@ -30,6 +30,7 @@ class ForecastSubset(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, top_n: int, points: Sequence[int]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, top_n=top_n, points=list(points))
         super().__init__(env)
         cfg = env.unwrapped.config["observation"]
         self.k, self.n, self.h = int(cfg["k_nearest"]), int(cfg["top_n"]), int(cfg["n_points"])
@@ -63,7 +64,7 @@ def _rotate_pairs(x: np.ndarray, c: float, s: float) -> np.ndarray:
     return z.view(np.float64)
 
 
-class GoalFrame(gym.Wrapper):
+class GoalFrame(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Observations and holonomic actions in the robot-centred, goal-aligned frame.
 
     The frame's x axis points from the robot to its goal (the "agent-centric"
@@ -80,6 +81,7 @@ class GoalFrame(gym.Wrapper):
     PAIR_KEYS: tuple[str, ...] = ("pedestrians", "forecast", "planner_velocity")
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         kind = env.unwrapped.config.get("action_type", "holonomic")
         if kind != "holonomic":
@@ -148,7 +150,7 @@ def closest_approach(
     return np.take_along_axis(gap, idx[..., None], -1)[..., 0], times[idx]
 
 
-class ForecastFeatures(gym.ObservationWrapper):
+class ForecastFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Adds ``forecast_approach``: per forecast trajectory, the predicted closest approach.
 
     For every pedestrian slot k and intention trajectory n of the forecast, two robot
@@ -167,6 +169,7 @@ class ForecastFeatures(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, max_gap: float = 5.0) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, max_gap=max_gap)
         super().__init__(env)
         u = env.unwrapped
         sp = dict(env.observation_space.spaces)

@@ -27,7 +27,7 @@ from gymnasium import spaces
 from agents.planner import MPCPlanner
 
 
-class ResidualPlanner(gym.Wrapper):
+class ResidualPlanner(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Actions are corrections to the MPC planner's velocity (module docstring).
 
     Must wrap the env below any wrapper that changes the observation (the planner reads the
@@ -41,6 +41,7 @@ class ResidualPlanner(gym.Wrapper):
 
     def __init__(self, env: gym.Env, scale: float = 0.5,
                  planner: Mapping[str, Any] | None = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale, planner=planner)
         super().__init__(env)
         kind = env.unwrapped.config.get("action_type", "holonomic")
         if kind != "holonomic":

@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 
-class EpisodeSeeds(gym.Wrapper):
+class EpisodeSeeds(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Resets through a fixed list of episode seeds (cycling) and adds ``info["is_success"]``.
 
     ``rewind()`` restarts the list, so every evaluation sees the same held-out episodes and the
@@ -35,6 +35,7 @@ class EpisodeSeeds(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, seeds: Sequence[int] | None = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, seeds=None if seeds is None else list(seeds))
         super().__init__(env)
         self.seeds = list(seeds) if seeds is not None else None
         self._next = 0

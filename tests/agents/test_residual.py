@@ -181,3 +181,18 @@ def test_table_labels_name_residual_and_reward_control() -> None:
     control = {"env": {"rewards": {"prediction_source": "oracle"}}}
     assert model_label(control, "none") == "PPO + none, oracle reward"
     assert model_label(control, "oracle") == "PPO + oracle"
+
+
+def test_gymnasium_check_env_passes_on_the_whole_wrapper_stack() -> None:
+    """Every agent-side wrapper records its constructor args (check_env recreates the env)."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    env = make_env(ENV, SYNTH_CV, forecast_features=True, residual={"scale": 0.5},
+                   goal_frame=True, forecast_subset={"top_n": 3, "points": [0, 1, 2, 3, 5, 7]})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=True)
+    problems = [str(w.message) for w in caught if "wrapper applied" not in str(w.message)]
+    assert problems == []

@@ -34,6 +34,7 @@ def _serve(venv: Any, cmd: str, data: Any) -> Any:
     if cmd == "step":
         return venv.step(data)
     if cmd == "reset":
+        # the parent's per-env seeds and options, where SB3's VecEnv.reset reads them
         venv._seeds, venv._options = list(data[0]), list(data[1])
         obs = venv.reset()
         return obs, list(venv.reset_infos)

@@ -76,17 +76,11 @@ def test_zero_residual_is_the_planner() -> None:
     got, _ = _episode(res, lambda obs: np.zeros(2, np.float32))
     plain = make_env(ENV, SYNTH_CV)
     planner = MPCPlanner()
-    plain.reset(seed=4)
-    planner.reset(plain)
-
-    def plan(obs):
-        return planner.act(obs, plain)
-
     obs, _ = plain.reset(seed=4)
     planner.reset(plain)
     want = []
     for _ in range(len(got)):
-        obs, *_ = plain.step(plan(obs))
+        obs, *_ = plain.step(planner.act(obs, plain))
         want.append(np.asarray(plain.unwrapped.scene().robot_pos, float))
     np.testing.assert_allclose(np.array(got), np.array(want), atol=1e-9)
 

@@ -22,6 +22,7 @@ from crowdnav_mif.evaluation.windows import (
     Accumulator,
     FilterRun,
     WindowSpec,
+    merge_runs,
     run_filtering_parallel,
 )
 from crowdnav_mif.io import atomic_write, stable_hash
@@ -55,18 +56,6 @@ def load_chunk(path: Path, fingerprint: str) -> FilterRun | None:
         return None
     return FilterRun(acc=Accumulator.from_json(doc["acc"]), seconds=doc["seconds"],
                      n_tracks=int(doc["n_tracks"]), n_windows=int(doc["n_windows"]))
-
-
-def merge_runs(parts: Sequence[FilterRun], names: Sequence[str]) -> FilterRun:
-    """One run from several (sums, counts and timings added)."""
-    run = FilterRun(seconds={k: 0.0 for k in names})
-    for part in parts:
-        run.acc.merge(part.acc)
-        run.n_tracks += part.n_tracks
-        run.n_windows += part.n_windows
-        for k, v in part.seconds.items():
-            run.seconds[k] = run.seconds.get(k, 0.0) + v
-    return run
 
 
 def run_filtering_chunked(

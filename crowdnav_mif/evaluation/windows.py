@@ -366,11 +366,16 @@ def run_filtering_parallel(
     _FORK_STATE.clear()
     if progress and counter.value > seen:
         progress(counter.value - seen)
-    run = FilterRun(seconds={k: 0.0 for k in predictors})
+    return merge_runs(parts, list(predictors))
+
+
+def merge_runs(parts: Sequence[FilterRun], names: Sequence[str]) -> FilterRun:
+    """One run from several (sums, counts and timings added)."""
+    run = FilterRun(seconds={k: 0.0 for k in names})
     for part in parts:
         run.acc.merge(part.acc)
         run.n_tracks += part.n_tracks
         run.n_windows += part.n_windows
         for k, v in part.seconds.items():
-            run.seconds[k] += v
+            run.seconds[k] = run.seconds.get(k, 0.0) + v
     return run

@@ -48,6 +48,11 @@ def default_config() -> dict[str, Any]:
         "ppo": {
             "policy": "MultiInputPolicy",
             "learning_rate": 3.0e-4,
+            # "constant" | "linear": linear decay from learning_rate to
+            # lr_final_fraction * learning_rate over the run's total_timesteps
+            # (stable_baselines3.common.utils.LinearSchedule; a resumed run keeps the schedule)
+            "lr_schedule": "constant",
+            "lr_final_fraction": 0.0,
             "n_steps": 512,  # rollout length per env
             "batch_size": 256,
             "n_epochs": 10,
@@ -163,6 +168,7 @@ def load_agent_config(
 _NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
     "seed": (True, 0, 2**32 - 1, True),
     "ppo.learning_rate": (False, 0.0, 1.0, False),
+    "ppo.lr_final_fraction": (False, 0.0, 1.0, True),
     "ppo.n_steps": (True, 1, 10**6, True),
     "ppo.batch_size": (True, 1, 10**7, True),
     "ppo.n_epochs": (True, 1, 1000, True),
@@ -206,6 +212,9 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
             node = node[part]
         if not isinstance(node, bool):
             raise ConfigError(f"agent config '{key}' must be true or false, got {node!r}")
+    if cfg["ppo"]["lr_schedule"] not in ("constant", "linear"):
+        raise ConfigError(f"agent config 'ppo.lr_schedule' must be 'constant' or 'linear', "
+                          f"got {cfg['ppo']['lr_schedule']!r}")
     if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
         raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
                           f"'sharded', got {cfg['train']['vec_env']!r}")

@@ -270,8 +270,26 @@ def _build_model(config: Mapping[str, Any], env: Any, run_dir: Path, resume: boo
             return model, ckpt
     kw = dict(config["ppo"])
     policy = kw.pop("policy")
+    kw["learning_rate"] = learning_rate_of(kw.pop("lr_schedule", "constant"), kw["learning_rate"],
+                                           kw.pop("lr_final_fraction", 0.0))
     kw["policy_kwargs"] = {**kw.get("policy_kwargs", {}), **_extractor_kwargs(config)}
     return PPO(policy, env, seed=int(config["seed"]), tensorboard_log=tb, verbose=0, **kw), None
+
+
+def learning_rate_of(schedule: str, lr: float, final_fraction: float = 0.0) -> Any:
+    """PPO's ``learning_rate``: the float itself, or SB3's linear schedule of progress.
+
+    ``"linear"`` goes from ``lr`` at the start to ``final_fraction * lr`` at the end of
+    ``total_timesteps`` (SB3 passes the remaining progress, 1 -> 0; a resumed run continues
+    where its progress is, since ``learn(reset_num_timesteps=False)`` counts from the start).
+    """
+    if schedule == "constant":
+        return float(lr)
+    if schedule == "linear":
+        from stable_baselines3.common.utils import LinearSchedule
+
+        return LinearSchedule(float(lr), float(lr) * float(final_fraction), 1.0)
+    raise ValueError(f"unknown ppo.lr_schedule {schedule!r} (known: constant, linear)")
 
 
 def _extractor_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:

@@ -22,9 +22,13 @@ features:
 seed: 0
 # 16 envs x 128 steps per rollout, 5 epochs of minibatches of 512: the layout that trains
 # fastest on 2 cores (scripts/bench_train.py, docs/agents.md "Training throughput")
+# The learning rate decays linearly to 0 over the run (total_timesteps): with a constant
+# rate the held-out curves of the first 1M-step runs swung 5-10 points and the last
+# checkpoints scored below the best ones (docs/agents.md)
 ppo:
   policy: MultiInputPolicy
   learning_rate: 3.0e-4
+  lr_schedule: linear
   n_steps: 128
   batch_size: 512
   n_epochs: 5
@@ -40,4 +44,4 @@ train:
   vec_env: dummy
   checkpoint_freq: 100000
   eval_freq: 100000
-  n_eval_episodes: 50
+  n_eval_episodes: 100

@@ -32,10 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_train(sub: argparse._SubParsersAction) -> None:
+    from agents.config import CONFIG_DIR
+
+    shipped = ", ".join(sorted(f.stem for f in CONFIG_DIR.glob("*.yaml")))
     p = sub.add_parser(
         "train", help="train SB3 PPO from an agent config (YAML)",
         description="Train PPO (MultiInputPolicy) on the forum env. CONFIG is a YAML file or "
-        "a shipped config name (ppo_none, ppo_cv, ppo_mif_ilm, ppo_mif_wlstm, ppo_oracle).",
+        f"a shipped config name ({shipped}).",
     )
     p.add_argument("config", metavar="CONFIG")
     p.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
@@ -43,7 +46,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="training seed")
     p.add_argument("--density", type=int, default=None, help="env density (x1, x2, x3 ...)")
     p.add_argument("--steps", type=int, default=None, help="total env steps")
-    p.add_argument("--envs", type=int, default=None, help="parallel envs (SubprocVecEnv)")
+    p.add_argument("--envs", type=int, default=None,
+                   help="parallel envs (train.n_envs; the vec env is the config's train.vec_env)")
     p.add_argument("--out", default="runs", help="parent of the run directory (default runs)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

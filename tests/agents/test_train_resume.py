@@ -146,3 +146,41 @@ def test_resume_after_a_finished_run_continues_from_its_end(tmp_path):
     res2 = train(cfg2, out_dir=tmp_path, resume=True, log=said.append)
     assert said == [f"resumed from {checkpoint_path(res.run_dir, 192)} (192 steps)"]
     assert res2.timesteps == 256
+
+
+def _lr_now(model) -> float:
+    return float(model.policy.optimizer.param_groups[0]["lr"])
+
+
+def test_linear_lr_schedule_decays_and_a_resumed_run_keeps_its_progress(tmp_path):
+    """ppo.lr_schedule linear: the optimiser's lr falls with progress; a run interrupted
+    half-way and resumed ends on the same lr as one uninterrupted run of that budget."""
+    base = _cfg(total_timesteps=256, checkpoint_freq=128, eval_freq=0)
+    base["ppo"] = {**base["ppo"], "lr_schedule": "linear", "lr_final_fraction": 0.1}
+    whole = train(base, out_dir=tmp_path / "whole")
+    from stable_baselines3 import PPO
+
+    lr0 = float(base["ppo"]["learning_rate"])
+    # SB3 sets the lr before each update from the progress after that rollout. The
+    # checkpoint at 128 steps is written while the second of 4 rollouts of 64 steps is
+    # collected, so it holds the first update's lr (progress 1 - 64/256 = 0.75); the end
+    # holds the last one's (progress 0)
+    m_mid = PPO.load(str(checkpoint_path(whole.run_dir, 128)))
+    assert _lr_now(m_mid) == pytest.approx(lr0 * (0.1 + 0.9 * 0.75), rel=1e-6)
+    m_whole = PPO.load(str(latest_checkpoint(whole.run_dir)))
+    assert _lr_now(m_whole) == pytest.approx(lr0 * 0.1, rel=1e-6)
+
+    half = {**base, "train": {**base["train"], "total_timesteps": 256}}
+    with pytest.raises(TrainingInterrupted):
+        train(half, out_dir=tmp_path / "split", callback=_StopAt(128))
+    res = train(half, out_dir=tmp_path / "split", resume=True)
+    m_split = PPO.load(str(latest_checkpoint(res.run_dir)))
+    assert res.timesteps == 256
+    assert _lr_now(m_split) == pytest.approx(_lr_now(m_whole), rel=1e-6)
+
+
+def test_unknown_lr_schedule_is_rejected_naming_the_key():
+    from agents.config import ConfigError
+
+    with pytest.raises(ConfigError, match="ppo.lr_schedule"):
+        load_agent_config("ppo_none", assignments=["ppo.lr_schedule=cosine"])

@@ -1,0 +1,73 @@
+"""Where each training run of a folder stands: steps, budget, held-out curve, best checkpoint.
+
+    python -m scripts.runs_status results/training [--markdown]
+
+One row per run directory (``<name>-d<density>-s<seed>``): the newest checkpoint's steps and
+the run's budget (``config.json``), whether it finished (``final.zip``), the held-out
+(train-split) success rate of every evaluation, and the step of the best held-out mean
+return (the checkpoint the benchmark uses). Reads only; a run with an unreadable part says
+which file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from agents.train import judge_convergence, latest_checkpoint, read_curve
+
+
+def run_status(run: Path) -> dict[str, Any]:
+    """The status row of one run directory."""
+    try:
+        cfg = json.loads((run / "config.json").read_text(encoding="utf-8"))
+        budget = int(cfg["train"]["total_timesteps"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{run / 'config.json'}: {type(exc).__name__}: {exc}") from None
+    ckpt = latest_checkpoint(run)
+    steps = int(re.search(r"ckpt_(\d+)_steps", ckpt.name).group(1)) if ckpt else 0
+    curve = read_curve(run)
+    judged = judge_convergence(curve)
+    best = max(curve, key=lambda r: r["mean_return"]) if curve else None
+    return {"run": run.name, "steps": steps, "budget": budget,
+            "finished": (run / "final.zip").is_file() and steps >= budget,
+            "evals": len(curve),
+            "best_at": best["timesteps"] if best else None,
+            "best_success": best.get("success_rate") if best else None,
+            "last3_success": judged["last_success"],
+            "curve": " ".join(f"{r.get('success_rate', float('nan')):.2f}" for r in curve)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("folder", type=Path)
+    p.add_argument("--markdown", action="store_true", help="a Markdown table")
+    args = p.parse_args(argv)
+    runs = sorted(d for d in args.folder.iterdir() if (d / "config.json").is_file()) \
+        if args.folder.is_dir() else []
+    if not runs:
+        print(f"runs_status: no run directories (with config.json) in {args.folder}",
+              file=sys.stderr)
+        return 1
+    rows = [run_status(r) for r in runs]
+    if args.markdown:
+        print("| run | steps / budget | finished | best held-out return at | its success | "
+              "last 3 evals success | held-out success per evaluation |")
+        print("|---|---|---|---|---|---|---|")
+        for r in rows:
+            bs = "-" if r["best_success"] is None else f"{r['best_success']:.2f}"
+            print(f"| {r['run']} | {r['steps']:,} / {r['budget']:,} | "
+                  f"{'yes' if r['finished'] else 'no'} | {r['best_at'] or '-'} | {bs} | "
+                  f"{r['last3_success']:.2f} | {r['curve']} |")
+    else:
+        for r in rows:
+            print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

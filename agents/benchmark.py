@@ -93,11 +93,15 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
     """The table label of a PPO model: ``PPO + <predictor>`` and its variants.
 
     ``PPO residual + ...`` for a residual-on-planner policy; ``..., oracle reward`` when the
-    reward reads the oracle but the observation does not (the reward control).
+    reward reads the oracle but the observation does not (the reward control); ``..., no
+    prediction reward`` for a forecast setup trained without the prediction-aware term.
     """
     head = "PPO residual" if cfg.get("residual") else "PPO"
-    source = cfg.get("env", {}).get("rewards", {}).get("prediction_source", "observation")
+    rewards = cfg.get("env", {}).get("rewards", {})
+    source = rewards.get("prediction_source", "observation")
     tail = ", oracle reward" if source == "oracle" and observation != "oracle" else ""
+    if observation != "none" and float(rewards.get("prediction_intrusion", 0.0)) == 0.0:
+        tail = ", no prediction reward"  # the reward ablation of a forecast setup
     return f"{head} + {observation}{tail}"
 
 

@@ -169,12 +169,18 @@ def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
 def test_table_labels_name_residual_and_reward_control() -> None:
     from agents.benchmark import model_label
 
-    assert model_label({"env": {}}, "cv") == "PPO + cv"
-    assert model_label({"residual": {"scale": 0.5}, "env": {}}, "mif-wlstm") == \
+    reward = {"env": {"rewards": {"prediction_intrusion": -20.0}}}
+    assert model_label(reward, "cv") == "PPO + cv"
+    assert model_label({"env": {}}, "none") == "PPO + none"
+    assert model_label({"residual": {"scale": 0.5}, **reward}, "mif-wlstm") == \
         "PPO residual + mif-wlstm"
-    control = {"env": {"rewards": {"prediction_source": "oracle"}}}
+    control = {"env": {"rewards": {"prediction_source": "oracle", "prediction_intrusion": -20}}}
     assert model_label(control, "none") == "PPO + none, oracle reward"
     assert model_label(control, "oracle") == "PPO + oracle"
+    # the reward ablation: a forecast in the observation, no prediction-aware term
+    off = {"env": {"rewards": {"prediction_intrusion": 0.0}}}
+    assert model_label(off, "mif-wlstm") == "PPO + mif-wlstm, no prediction reward"
+    assert model_label({"env": {}}, "cv") == "PPO + cv, no prediction reward"
 
 
 def test_gymnasium_check_env_passes_on_the_whole_wrapper_stack() -> None:

@@ -7,6 +7,11 @@ the run's budget (``config.json``), whether it finished (``final.zip``), the hel
 (train-split) success rate of every evaluation, and the step of the best held-out mean
 return (the checkpoint the benchmark uses). Reads only; a run with an unreadable part says
 which file.
+
+``--files`` lists instead what a later machine needs to resume or benchmark each run (its
+config, curve, best model, and the final model of a finished run or the newest checkpoint of
+an unfinished one), e.g. ``git add -f $(python -m scripts.runs_status results/training
+--files)``.
 """
 
 from __future__ import annotations
@@ -42,10 +47,24 @@ def run_status(run: Path) -> dict[str, Any]:
             "curve": " ".join(f"{r.get('success_rate', float('nan')):.2f}" for r in curve)}
 
 
+def keep_files(run: Path) -> list[Path]:
+    """The files of a run that resuming (``--resume``) and the benchmark read."""
+    out = [run / "config.json", run / "eval" / "evaluations.npz",
+           run / "best" / "best_model.zip", run / "best" / "best_model.json"]
+    row = run_status(run)
+    if row["finished"]:
+        out += [run / "final.zip", run / "final.json"]
+    elif (ckpt := latest_checkpoint(run)) is not None:
+        out.append(ckpt)
+    return [p for p in out if p.is_file()]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("folder", type=Path)
     p.add_argument("--markdown", action="store_true", help="a Markdown table")
+    p.add_argument("--files", action="store_true",
+                   help="list the files needed to resume or benchmark each run")
     args = p.parse_args(argv)
     runs = sorted(d for d in args.folder.iterdir() if (d / "config.json").is_file()) \
         if args.folder.is_dir() else []
@@ -53,6 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"runs_status: no run directories (with config.json) in {args.folder}",
               file=sys.stderr)
         return 1
+    if args.files:
+        for r in runs:
+            for f in keep_files(r):
+                print(f)
+        return 0
     rows = [run_status(r) for r in runs]
     if args.markdown:
         print("| run | steps / budget | finished | best held-out return at | its success | "

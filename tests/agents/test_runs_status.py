@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from standin_env import STANDIN, for_standin
 
@@ -41,6 +43,14 @@ def test_status_rows_say_steps_budget_finished_and_the_curve(tmp_path, capsys):
     assert runs_status.main([str(tmp_path), "--markdown"]) == 0
     table = capsys.readouterr().out
     assert "| ppo_none-d1-s1 | 128 / 256 | no |" in table
+    # what a later machine needs: the finished run's final model, the other's newest checkpoint
+    assert runs_status.main([str(tmp_path), "--files"]) == 0
+    files = {str(p.relative_to(tmp_path)) for p in map(Path, capsys.readouterr().out.split())}
+    assert {"ppo_none-d1-s0/final.zip", "ppo_none-d1-s0/best/best_model.zip",
+            "ppo_none-d1-s0/config.json", "ppo_none-d1-s0/eval/evaluations.npz",
+            "ppo_none-d1-s1/checkpoints/ckpt_128_steps.zip"} <= files
+    assert not any(f.startswith("ppo_none-d1-s0/checkpoints") for f in files)
+    assert "ppo_none-d1-s1/final.zip" not in files
 
 
 def test_a_broken_config_is_named_and_an_empty_folder_says_so(tmp_path, capsys):

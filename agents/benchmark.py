@@ -94,14 +94,16 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
 
     ``PPO residual + ...`` for a residual-on-planner policy; ``..., oracle reward`` when the
     reward reads the oracle but the observation does not (the reward control); ``..., no
-    prediction reward`` for a forecast setup trained without the prediction-aware term.
+    prediction reward`` for a forecast setup whose config sets the prediction-aware term to 0
+    (the reward ablation; configs without a ``rewards`` entry keep the plain label).
     """
     head = "PPO residual" if cfg.get("residual") else "PPO"
     rewards = cfg.get("env", {}).get("rewards", {})
     source = rewards.get("prediction_source", "observation")
     tail = ", oracle reward" if source == "oracle" and observation != "oracle" else ""
-    if observation != "none" and float(rewards.get("prediction_intrusion", 0.0)) == 0.0:
-        tail = ", no prediction reward"  # the reward ablation of a forecast setup
+    if observation != "none" and "prediction_intrusion" in rewards \
+            and float(rewards["prediction_intrusion"]) == 0.0:
+        tail = ", no prediction reward"  # the reward ablation: the term set to 0 explicitly
     return f"{head} + {observation}{tail}"
 
 

@@ -180,7 +180,7 @@ def test_table_labels_name_residual_and_reward_control() -> None:
     # the reward ablation: a forecast in the observation, no prediction-aware term
     off = {"env": {"rewards": {"prediction_intrusion": 0.0}}}
     assert model_label(off, "mif-wlstm") == "PPO + mif-wlstm, no prediction reward"
-    assert model_label({"env": {}}, "cv") == "PPO + cv, no prediction reward"
+    assert model_label({"env": {}}, "cv") == "PPO + cv"  # no rewards entry: the plain label
 
 
 def test_gymnasium_check_env_passes_on_the_whole_wrapper_stack() -> None:

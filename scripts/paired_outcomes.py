@@ -23,28 +23,50 @@ import numpy as np
 from scipy import stats as sps
 
 
-def load(path: str, density: int) -> dict[str, dict[int, dict[str, str]]]:
-    """Episode rows of ``density`` by policy label and seed."""
-    rows: dict[str, dict[int, dict[str, str]]] = defaultdict(dict)
+def load(path: str, density: int) -> dict[str, dict[tuple[str, int], dict[str, str]]]:
+    """Episode rows of ``density`` by policy label and (training seed, episode seed).
+
+    A PPO row pooled over training seeds keeps every seed's episodes; baselines and planners
+    have the training seed "".
+    """
+    rows: dict[str, dict[tuple[str, int], dict[str, str]]] = defaultdict(dict)
     with open(path, newline="", encoding="utf-8") as fh:
         for r in csv.DictReader(fh):
             if int(r["density"]) == density:
-                rows[r["policy"]][int(r["seed"])] = r
+                rows[r["policy"]][(r.get("train_seed", "") or "", int(r["seed"]))] = r
     return rows
 
 
-def compare(rows: dict[str, dict[int, dict[str, str]]], ref: str) -> list[dict[str, Any]]:
-    """One summary per row against the reference row on their common seeds."""
+def pairs(eps: dict[tuple[str, int], dict[str, str]],
+          base: dict[tuple[str, int], dict[str, str]]) -> list[tuple[dict, dict]]:
+    """(row episode, reference episode) pairs on the same training and episode seed.
+
+    A row without training seeds (a baseline) pairs each episode seed with every training
+    seed of the other side.
+    """
+    common = sorted(set(eps) & set(base))
+    if common:
+        return [(eps[k], base[k]) for k in common]
+    if {t for t, _ in eps} == {""}:
+        return [(eps[("", s)], base[(t, s)]) for t, s in sorted(base) if ("", s) in eps]
+    if {t for t, _ in base} == {""}:
+        return [(eps[(t, s)], base[("", s)]) for t, s in sorted(eps) if ("", s) in base]
+    return []
+
+
+def compare(rows: dict[str, dict[tuple[str, int], dict[str, str]]],
+            ref: str) -> list[dict[str, Any]]:
+    """One summary per row against the reference row on their paired episodes (:func:`pairs`)."""
     base = rows[ref]
     out = []
     for label, eps in rows.items():
-        common = sorted(set(eps) & set(base))
-        won = [eps[s]["success"] == "True" for s in common]
-        ref_won = [base[s]["success"] == "True" for s in common]
+        paired = pairs(eps, base)
+        won = [a["success"] == "True" for a, _ in paired]
+        ref_won = [b["success"] == "True" for _, b in paired]
         only = sum(a and not b for a, b in zip(won, ref_won, strict=True))
         only_ref = sum(b and not a for a, b in zip(won, ref_won, strict=True))
         p = float(sps.binomtest(only, only + only_ref).pvalue) if only + only_ref else 1.0
-        hits = [eps[s] for s in common if eps[s]["collision"] == "True"]
+        hits = [a for a, _ in paired if a["collision"] == "True"]
         ages = np.array([float(h["contact_ped_age"]) for h in hits if h["fault_reason"]])
         fault_ages = np.array([float(h["contact_ped_age"]) for h in hits
                                if h["at_fault"] == "True"])
@@ -52,7 +74,7 @@ def compare(rows: dict[str, dict[int, dict[str, str]]], ref: str) -> list[dict[s
         for h in hits:
             reasons[h["fault_reason"] or "unjudged"] += 1
         out.append({
-            "policy": label, "episodes": len(common), "success": sum(won),
+            "policy": label, "episodes": len(paired), "success": sum(won),
             f"only this (vs {ref})": only, "only reference": only_ref,
             "mcnemar p": round(p, 4), "collisions": len(hits),
             "at fault": int(len(fault_ages)), "reasons": dict(reasons),

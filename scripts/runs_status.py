@@ -26,8 +26,8 @@ from typing import Any
 from agents.train import judge_convergence, latest_checkpoint, read_curve
 
 
-def run_status(run: Path) -> dict[str, Any]:
-    """The status row of one run directory."""
+def _progress(run: Path) -> tuple[int, int, bool]:
+    """(newest checkpoint's steps, budget, finished) of a run, from its files."""
     try:
         cfg = json.loads((run / "config.json").read_text(encoding="utf-8"))
         budget = int(cfg["train"]["total_timesteps"])
@@ -35,11 +35,16 @@ def run_status(run: Path) -> dict[str, Any]:
         raise ValueError(f"{run / 'config.json'}: {type(exc).__name__}: {exc}") from None
     ckpt = latest_checkpoint(run)
     steps = int(re.search(r"ckpt_(\d+)_steps", ckpt.name).group(1)) if ckpt else 0
+    return steps, budget, (run / "final.zip").is_file() and steps >= budget
+
+
+def run_status(run: Path) -> dict[str, Any]:
+    """The status row of one run directory."""
+    steps, budget, finished = _progress(run)
     curve = read_curve(run)
     judged = judge_convergence(curve)
     best = max(curve, key=lambda r: r["mean_return"]) if curve else None
-    return {"run": run.name, "steps": steps, "budget": budget,
-            "finished": (run / "final.zip").is_file() and steps >= budget,
+    return {"run": run.name, "steps": steps, "budget": budget, "finished": finished,
             "evals": len(curve),
             "best_at": best["timesteps"] if best else None,
             "best_success": best.get("success_rate") if best else None,
@@ -51,8 +56,7 @@ def keep_files(run: Path) -> list[Path]:
     """The files of a run that resuming (``--resume``) and the benchmark read."""
     out = [run / "config.json", run / "eval" / "evaluations.npz",
            run / "best" / "best_model.zip", run / "best" / "best_model.json"]
-    row = run_status(run)
-    if row["finished"]:
+    if _progress(run)[2]:
         out += [run / "final.zip", run / "final.json"]
     elif (ckpt := latest_checkpoint(run)) is not None:
         out.append(ckpt)

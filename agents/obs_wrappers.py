@@ -57,6 +57,44 @@ class ForecastSubset(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         return out
 
 
+class HeldForecast(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Replaces the forecast by "every pedestrian stays where it is": a forecast without content.
+
+    Each present pedestrian's first trajectory is its current relative position at every
+    horizon point, with probability 1; the other trajectories are padding (probability 0,
+    as the env pads them). The counterfactual of the forecast-swap ablation
+    (``scripts/forecast_swap.py``): a policy whose success does not drop when its forecast is
+    held does not use what the forecast says about motion. Applied innermost, on the env's
+    full forecast, so the agent-side reductions (:class:`ForecastSubset`,
+    :class:`ForecastFeatures`) and the residual planner see the held forecast.
+
+    Args:
+        env: a forum env with ``pedestrians``, ``pedestrians_mask``, ``forecast`` and
+            ``forecast_prob`` entries.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        super().__init__(env)
+        if "forecast" not in env.observation_space.spaces:
+            raise ValueError("held_forecast needs a forecast in the observation "
+                             "(observation.predictor other than 'none')")
+        cfg = env.unwrapped.config["observation"]
+        self.k, self.n, self.h = int(cfg["k_nearest"]), int(cfg["top_n"]), int(cfg["n_points"])
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        """The observation with the held forecast; all other entries unchanged."""
+        out = dict(observation)
+        now = np.asarray(observation["pedestrians"], np.float32).reshape(self.k, 4)[:, :2]
+        present = np.asarray(observation["pedestrians_mask"]).reshape(self.k) > 0.5
+        traj = np.zeros((self.k, self.n, self.h, 2), np.float32)
+        traj[present, 0] = now[present, None]
+        prob = np.zeros((self.k, self.n), np.float32)
+        prob[present, 0] = 1.0
+        out["forecast"], out["forecast_prob"] = traj.ravel(), prob.ravel()
+        return out
+
+
 def _rotate_pairs(x: np.ndarray, c: float, s: float) -> np.ndarray:
     """Rotate consecutive (x, y) pairs of a flat vector by the angle with cos c, sin s."""
     # as complex numbers: one multiplication instead of slicing and stacking

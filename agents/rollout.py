@@ -64,6 +64,7 @@ def make_env(
     render_mode: str | None = None, drop_observations: Sequence[str] = (),
     forecast_subset: Mapping[str, Any] | None = None, goal_frame: bool = False,
     forecast_features: bool = False, residual: Mapping[str, Any] | None = None,
+    held_forecast: bool = False,
 ) -> EpisodeSeeds:
     """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
 
@@ -74,7 +75,9 @@ def make_env(
     ``forecast_features`` adds the predicted closest approaches
     (:class:`~agents.obs_wrappers.ForecastFeatures`, computed on the full forecast); a
     non-empty ``residual`` (``scale``, ``planner``) makes actions corrections to the MPC
-    planner's (:class:`agents.residual.ResidualPlanner`, innermost: it reads the full forecast).
+    planner's (:class:`agents.residual.ResidualPlanner`: it reads the full forecast);
+    ``held_forecast`` (innermost, under all of them) replaces the forecast by the pedestrians
+    held in place (:class:`~agents.obs_wrappers.HeldForecast`, the forecast-swap ablation).
     Importing ``crowdnav_mif``
     registers the forum ids, also inside SubprocVecEnv workers.
     """
@@ -84,6 +87,10 @@ def make_env(
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
     env = gym.make(env_id, **kwargs)
+    if held_forecast:
+        from agents.obs_wrappers import HeldForecast
+
+        env = HeldForecast(env)
     if residual:
         from agents.residual import ResidualPlanner
 

@@ -95,9 +95,13 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
     ``PPO residual + ...`` for a residual-on-planner policy; ``..., oracle reward`` when the
     reward reads the oracle but the observation does not (the reward control); ``..., no
     prediction reward`` for a forecast setup whose config sets the prediction-aware term to 0
-    (the reward ablation; configs without a ``rewards`` entry keep the plain label).
+    (the reward ablation; configs without a ``rewards`` entry keep the plain label);
+    ``PPO + held`` for a policy trained on held forecasts (``held_forecast``: the forecast
+    layout without its information).
     """
     head = "PPO residual" if cfg.get("residual") else "PPO"
+    if cfg.get("held_forecast", False) and observation != "none":
+        observation = "held"
     rewards = cfg.get("env", {}).get("rewards", {})
     source = rewards.get("prediction_source", "observation")
     tail = ", oracle reward" if source == "oracle" and observation != "oracle" else ""

@@ -40,6 +40,9 @@ def default_config() -> dict[str, Any]:
         "goal_frame": False,
         # add predicted closest approaches per forecast trajectory (ForecastFeatures)
         "forecast_features": False,
+        # replace the forecast by the pedestrians held in place (HeldForecast): the
+        # observation layout of a forecast setup without its information (an ablation)
+        "held_forecast": False,
         # residual on the MPC planner (agents.residual): {scale: 0.5, planner: {...}};
         # empty = the policy's action is the velocity itself
         "residual": {},
@@ -206,7 +209,8 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
             check_int(key, node, int(lo), int(hi), "an absurd value", where="agent config")
         else:
             check_real(key, node, lo, hi, lo_ok, "an absurd value", where="agent config")
-    for key in ("train.progress_bar", "train.tensorboard", "goal_frame", "forecast_features"):
+    for key in ("train.progress_bar", "train.tensorboard", "goal_frame", "forecast_features",
+                "held_forecast"):
         node = cfg
         for part in key.split("."):
             node = node[part]
@@ -273,6 +277,8 @@ def obs_options(config: Mapping[str, Any]) -> dict[str, Any]:
     # the later options only when set: benchmark cells keyed on these stay as they were
     if config.get("forecast_features", False):
         out["forecast_features"] = True
+    if config.get("held_forecast", False):
+        out["held_forecast"] = True
     if config.get("residual", {}):
         out["residual"] = dict(config["residual"])
     return out

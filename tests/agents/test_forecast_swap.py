@@ -127,3 +127,32 @@ def test_script_refuses_a_policy_without_forecast(tmp_path) -> None:
     model = train(cfg, out_dir=tmp_path).final_model
     with pytest.raises(ValueError, match="trained without a forecast"):
         swapped_setup(model, "oracle", 1)
+
+
+def test_held_forecast_trains_and_is_labelled(tmp_path) -> None:
+    """The ablation setup: a forecast layout without its information, trained and reloaded."""
+    from agents.benchmark import model_label
+    from agents.config import ConfigError, load_agent_config, obs_options
+    from agents.rollout import load_policy
+    from agents.train import train
+
+    with pytest.raises(ConfigError, match="'held_forecast' must be true or false"):
+        load_agent_config("ppo_cv", overrides={"held_forecast": "yes"})
+    cfg = load_agent_config("ppo_cv", assignments=["held_forecast=true"], overrides={
+        "env": {"density": 1, "observation": {"forecast_mode": "online"}},
+        "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
+                "policy_kwargs": {"net_arch": [8]}},
+        "train": {"total_timesteps": 64, "n_envs": 2, "vec_env": "dummy",
+                  "progress_bar": False, "tensorboard": False, "checkpoint_freq": 0,
+                  "eval_freq": 0},
+    })
+    assert obs_options(cfg)["held_forecast"] is True
+    assert "held_forecast" not in obs_options(load_agent_config("ppo_cv"))
+    assert model_label(cfg, "cv") == "PPO + held"
+    assert model_label(load_agent_config("ppo_cv"), "cv") == "PPO + cv"
+    setup = load_policy(train(cfg, out_dir=tmp_path).final_model, {"split": "train"})
+    env = setup.make_env()
+    obs, _ = env.reset(seed=2)
+    mask = obs["pedestrians_mask"] > 0.5
+    prob = obs["forecast_prob"].reshape(len(mask), -1)
+    assert np.all(prob[mask, 0] == 1.0) and np.all(prob[:, 1:] == 0)

@@ -136,6 +136,21 @@ def summarize(cells: dict[tuple[str, str], Path], sources: list[str]) -> list[di
     return rows
 
 
+def pivot(rows: list[dict[str, Any]], sources: list[str]) -> list[dict[str, Any]]:
+    """Success % per policy (rows) and forecast source (columns) from :func:`summarize`.
+
+    A value differing from the policy's own row with McNemar p < 0.05 is marked ``*``.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        cell = r["success % [95% CI]"].split(" [")[0]
+        if r["McNemar p"] not in ("-", "") and (r["McNemar p"] == "< 0.001"
+                                                or float(r["McNemar p"]) < 0.05):
+            cell += " *"
+        out.setdefault(r["policy"], {"policy": r["policy"]})[r["forecast in obs"]] = cell
+    return [{"policy": p, **{s: v.get(s, "") for s in sources}} for p, v in out.items()]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -174,7 +189,10 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(args.out / "results.csv", rows)
     text = (f"Forecast swap at x{args.density}, {args.episodes} held-out episodes per cell "
             f"(seeds {args.seed_start}..{args.seed_start + args.episodes - 1}); "
-            f"paired with each policy's own forecast.\n\n{markdown_table(rows)}\n")
+            f"paired with each policy's own forecast.\n\n{markdown_table(rows)}\n\n"
+            f"Success % by the forecast in the observation (* differs from the policy's own "
+            f"forecast, McNemar p < 0.05):\n\n"
+            f"{markdown_table(pivot(rows, args.sources))}\n")
     from crowdnav_mif.io import atomic_write
 
     with atomic_write(args.out / "results.md", "w") as fh:

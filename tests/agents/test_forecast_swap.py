@@ -100,6 +100,10 @@ def test_script_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_path
         rows = list(csv.DictReader(fh))
     assert [r["forecast in obs"] for r in rows] == ["own", "held", "oracle"]
     assert {r["episodes"] for r in rows} == {"3"}
+    text = (out / "results.md").read_text()
+    assert "| policy | own | held | oracle |" in text  # the success matrix
+    own_pct = rows[0]["success % [95% CI]"].split(" [")[0]
+    assert f"| {rows[0]['policy']} | {own_pct} |" in text
     # the own cell is the plain evaluation of the model on the same held-out episodes
     records, _ = evaluate_model(tiny_cv_model, n_episodes=3, env_overrides={"density": 1})
     cell = next((out / "cells").glob("*__own__d1__n3__s0.csv"))

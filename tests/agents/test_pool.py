@@ -109,7 +109,9 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
         assert len(tasks) == 2, "the Ray tasks never started"
         started = _children(proc.pid)  # gcs, raylet, agents, workers
         proc.send_signal(sig)
-        assert proc.wait(timeout=30) == 130
+        # Ray's shutdown (tasks, raylet, gcs) took over 30 s twice on the 2 shared cores with
+        # two training runs beside the suite; a hang still fails here
+        assert proc.wait(timeout=120) == 130
         t0 = time.monotonic()
         while any(_alive(p) for p in started) and time.monotonic() - t0 < 10:
             time.sleep(0.1)

@@ -54,7 +54,7 @@ def test_signal_ends_the_benchmark_and_all_its_workers(tmp_path, standin_path, s
            "--workers", "2", "--env-id", standin_path, "--out", str(tmp_path / "out"),
            "--json"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 60
         workers: set[int] = set()
@@ -98,7 +98,7 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
            "--env-id", standin_path, "--out", str(tmp_path / "out"), "--json",
            "--engine", "ray"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 90
         tasks: list[int] = []
@@ -109,9 +109,7 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
         assert len(tasks) == 2, "the Ray tasks never started"
         started = _children(proc.pid)  # gcs, raylet, agents, workers
         proc.send_signal(sig)
-        # Ray's shutdown (tasks, raylet, gcs) took over 30 s twice on the 2 shared cores with
-        # two training runs beside the suite; a hang still fails here
-        assert proc.wait(timeout=120) == 130
+        assert proc.wait(timeout=30) == 130
         t0 = time.monotonic()
         while any(_alive(p) for p in started) and time.monotonic() - t0 < 10:
             time.sleep(0.1)
@@ -122,6 +120,15 @@ def test_signal_ends_a_ray_benchmark_and_the_ray_it_started(tmp_path, standin_pa
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _default_sigint() -> None:
+    """In the child, before exec: SIGINT as from a terminal's Ctrl-C.
+
+    A suite started as a background job (``cmd &`` in a script, ``nohup``) ignores SIGINT and
+    its children inherit that, so the command under test would never see the signal.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _cmdline(pid: int) -> str:

@@ -12,6 +12,13 @@ from agents.rollout import make_env
 
 ENV = "CrowdNavForum-v0"
 SYNTH_CV = {"density": 3, "observation": {"predictor": "cv", "forecast_mode": "online"}}
+#: a CI-sized training run on the synthetic crowd
+TINY = {
+    "env": {"density": 1, "observation": {"forecast_mode": "online"}},
+    "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]}},
+    "train": {"total_timesteps": 64, "n_envs": 2, "vec_env": "dummy", "progress_bar": False,
+              "tensorboard": False, "checkpoint_freq": 0, "eval_freq": 0},
+}
 
 
 def _roll(env, steps: int = 5) -> dict:
@@ -60,14 +67,7 @@ def tiny_cv_model(tmp_path_factory):
     from agents.config import load_agent_config
     from agents.train import train
 
-    cfg = load_agent_config("ppo_cv", overrides={
-        "env": {"density": 1, "observation": {"forecast_mode": "online"}},
-        "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
-                "policy_kwargs": {"net_arch": [8]}},
-        "train": {"total_timesteps": 64, "n_envs": 2, "vec_env": "dummy",
-                  "progress_bar": False, "tensorboard": False, "checkpoint_freq": 0,
-                  "eval_freq": 0},
-    })
+    cfg = load_agent_config("ppo_cv", overrides=TINY)
     return train(cfg, out_dir=tmp_path_factory.mktemp("runs")).final_model
 
 
@@ -142,14 +142,7 @@ def test_held_forecast_trains_and_is_labelled(tmp_path) -> None:
 
     with pytest.raises(ConfigError, match="'held_forecast' must be true or false"):
         load_agent_config("ppo_cv", overrides={"held_forecast": "yes"})
-    cfg = load_agent_config("ppo_cv", assignments=["held_forecast=true"], overrides={
-        "env": {"density": 1, "observation": {"forecast_mode": "online"}},
-        "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
-                "policy_kwargs": {"net_arch": [8]}},
-        "train": {"total_timesteps": 64, "n_envs": 2, "vec_env": "dummy",
-                  "progress_bar": False, "tensorboard": False, "checkpoint_freq": 0,
-                  "eval_freq": 0},
-    })
+    cfg = load_agent_config("ppo_cv", assignments=["held_forecast=true"], overrides=TINY)
     assert obs_options(cfg)["held_forecast"] is True
     assert "held_forecast" not in obs_options(load_agent_config("ppo_cv"))
     assert model_label(cfg, "cv") == "PPO + held"

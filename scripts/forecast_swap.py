@@ -33,7 +33,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from scipy import stats as sps
+from scripts.paired_outcomes import mcnemar_p
 
 #: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
 SOURCE_CONFIG: dict[str, dict[str, Any]] = {
@@ -119,7 +119,7 @@ def summarize(cells: dict[tuple[str, str], Path], sources: list[str]) -> list[di
         common = sorted(set(eps) & set(own))
         only = sum(won[s] and own[s]["success"] != "True" for s in common)
         only_own = sum(not won[s] and own[s]["success"] == "True" for s in common)
-        p = float(sps.binomtest(only, only + only_own).pvalue) if only + only_own else 1.0
+        p = mcnemar_p(only, only_own)
         count = {k: sum(r[k] == "True" for r in eps.values())
                  for k in ("success", "collision", "at_fault", "timeout")}
         rows.append({

@@ -54,6 +54,11 @@ def pairs(eps: dict[tuple[str, int], dict[str, str]],
     return []
 
 
+def mcnemar_p(only: int, only_ref: int) -> float:
+    """McNemar's exact two-sided p-value from the discordant pair counts (1.0 without any)."""
+    return float(sps.binomtest(only, only + only_ref).pvalue) if only + only_ref else 1.0
+
+
 def compare(rows: dict[str, dict[tuple[str, int], dict[str, str]]],
             ref: str) -> list[dict[str, Any]]:
     """One summary per row against the reference row on their paired episodes (:func:`pairs`)."""
@@ -65,7 +70,7 @@ def compare(rows: dict[str, dict[tuple[str, int], dict[str, str]]],
         ref_won = [b["success"] == "True" for _, b in paired]
         only = sum(a and not b for a, b in zip(won, ref_won, strict=True))
         only_ref = sum(b and not a for a, b in zip(won, ref_won, strict=True))
-        p = float(sps.binomtest(only, only + only_ref).pvalue) if only + only_ref else 1.0
+        p = mcnemar_p(only, only_ref)
         hits = [a for a, _ in paired if a["collision"] == "True"]
         ages = np.array([float(h["contact_ped_age"]) for h in hits if h["fault_reason"]])
         fault_ages = np.array([float(h["contact_ped_age"]) for h in hits

@@ -41,6 +41,8 @@ SETUP_CONFIG: dict[str, str] = {
     "oracle-reward": "ppo_oracle_reward",
     # PPO corrects the forecast-driven planner's velocity (agents.residual)
     "residual-cv": "ppo_residual_cv", "residual-mif-wlstm": "ppo_residual_mif_wlstm",
+    # the residual setup's forecast ablation: the planner with no forecast / the true futures
+    "residual-none": "ppo_residual_none", "residual-oracle": "ppo_residual_oracle",
 }
 
 

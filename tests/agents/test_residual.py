@@ -140,7 +140,8 @@ def _wrappers(env) -> list:
     return out
 
 
-@pytest.mark.parametrize("name", ["ppo_oracle_reward", "ppo_residual_cv", "ppo_cv"])
+@pytest.mark.parametrize("name", ["ppo_oracle_reward", "ppo_residual_cv", "ppo_cv",
+                                  "ppo_residual_none", "ppo_residual_oracle"])
 def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
     """Each shipped setup of the prediction-aware table trains and loads (synthetic crowd)."""
     from agents.artifact import load_model
@@ -158,8 +159,13 @@ def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
     model, meta = load_model(res.final_model)
     assert res.timesteps == 64 and meta["config"]["name"] == name
     rewards = meta["config"]["env"].get("rewards", {})
+    if name.startswith("ppo_residual"):
+        assert "planner_velocity" in model.observation_space.spaces
     if name == "ppo_oracle_reward":
         assert rewards["prediction_source"] == "oracle"
+        assert "forecast" not in model.observation_space.spaces
+    elif name == "ppo_residual_none":  # no forecast to read and no prediction term
+        assert rewards.get("prediction_intrusion", 0.0) == 0.0
         assert "forecast" not in model.observation_space.spaces
     else:
         assert rewards["prediction_intrusion"] == -20.0

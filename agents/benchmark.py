@@ -233,6 +233,26 @@ def run_cell_task(task: Mapping[str, Any]) -> dict[str, Any]:
     return run_cell(cell)
 
 
+def check_distinct_models(cells: Sequence[Mapping[str, Any]]) -> None:
+    """Raise ``ValueError`` naming both files if two models would pool into one table row.
+
+    Rows pool the cells of one label and density across training seeds; two different model
+    files with the same label, training seed and training density (say a setup's run and an
+    ablation run of the same config) would be counted as one seed, silently.
+    """
+    owners: dict[tuple[Any, ...], str] = {}
+    for c in cells:
+        if not c.get("model"):
+            continue
+        key = (c["label"], c.get("train_seed"), c.get("train_density"), c["density"])
+        first = owners.setdefault(key, str(c["model"]))
+        if first != str(c["model"]):
+            raise ValueError(
+                f"models {first} and {c['model']} would share the row '{c['label']}' (training "
+                f"seed {key[1]}, trained at x{key[2]}, density x{key[3]}); benchmark them "
+                "separately (--out) or train one under another setup")
+
+
 def run_grid(
     cells: Sequence[Mapping[str, Any]], workers: int | None = None, progress: bool = True,
     cache: str | Path | None = None, engine: Engine | None = None,
@@ -251,6 +271,7 @@ def run_grid(
             ``<cache>/failed.json`` holds each failed cell with its error and traceback.
     """
     engine = (engine or Engine()).check()  # Ray missing: one line, before any cell runs
+    check_distinct_models(cells)
     cache_dir = Path(cache) if cache is not None else None
     if cache_dir is not None:
         cache_dir.mkdir(parents=True, exist_ok=True)

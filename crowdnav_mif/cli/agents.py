@@ -82,7 +82,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
         "benchmark, ship the best seed; as scripts/run_benchmark.py).",
     )
     p.add_argument("--models", nargs="*", default=None, metavar="PATH",
-                   help="model zips or folders searched for *.zip (default: shipped policies)")
+                   help="model zips, or folders searched for *.zip: of a training run folder only "
+                   "its best/best_model.zip (else final.zip), never checkpoints/ (default: "
+                   "shipped policies)")
     p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"])
     p.add_argument("--planners", nargs="*", default=[], metavar="PREDICTOR",
                    help="one mpc row per predictor whose forecasts it reads (none, cv, oracle, "
@@ -267,6 +269,19 @@ def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
     return {"observation": obs} if obs else {}
 
 
+def _run_models(zips: list[Path]) -> list[Path]:
+    """The zips of a folder search, one per training run: a run's checkpoints/ are skipped,
+    and its final.zip is skipped when it has best/best_model.zip (what the grid benchmarks)."""
+    out = []
+    for z in zips:
+        if "checkpoints" in z.parent.parts[-1:]:
+            continue
+        if z.name == "final.zip" and (z.parent / "best" / "best_model.zip").is_file():
+            continue
+        out.append(z)
+    return out
+
+
 def _find_models(paths: list[str] | None) -> list[Path]:
     from agents.artifact import PolicyLoadError, read_metadata
 
@@ -274,7 +289,7 @@ def _find_models(paths: list[str] | None) -> list[Path]:
         paths = [str(Path(__file__).resolve().parents[2] / "agents" / "policies")]
     found: list[Path] = []
     for p in map(Path, paths):
-        cand = sorted(p.rglob("*.zip")) if p.is_dir() else [p]
+        cand = _run_models(sorted(p.rglob("*.zip"))) if p.is_dir() else [p]
         for c in cand:
             try:
                 read_metadata(c)

@@ -78,6 +78,22 @@ def test_check_same_episodes_detects_a_mismatch(tiny_models, standin_path):
     assert not check_same_episodes([a, b])
 
 
+def test_two_models_of_one_row_are_refused_before_any_cell_runs(tiny_models, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy" / tiny_models[0].name
+    copy.parent.mkdir()
+    shutil.copy(tiny_models[0], copy)  # the same label, training seed and density: one row
+    cells = [model_cell(tiny_models[0], 2), model_cell(copy, 2), model_cell(tiny_models[1], 2)]
+    with pytest.raises(ValueError, match="would share the row 'PPO \\+ none'") as err:
+        run_grid(cells, workers=1, progress=False, cache=tmp_path / "cache")
+    assert str(copy) in str(err.value) and str(tiny_models[0]) in str(err.value)
+    assert not any((tmp_path / "cache").glob("*.json"))  # nothing ran
+    # one model in episode chunks is one row, as before
+    run_grid([model_cell(tiny_models[0], 1), model_cell(tiny_models[0], 1, seed_start=1)],
+             workers=1, progress=False)
+
+
 def test_cli_benchmark_json(tiny_models, standin_path, tmp_path, capsys):
     argv = ["benchmark", "--models", str(tiny_models[0].parent.parent), "--baselines",
             "straight", "--densities", "2", "--episodes", "2", "--workers", "1",
@@ -85,6 +101,8 @@ def test_cli_benchmark_json(tiny_models, standin_path, tmp_path, capsys):
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
     assert {r["policy"] for r in doc["rows"]} == {"straight", "PPO + none", "PPO + mif-wlstm"}
+    # a folder of run folders: one model per run (its checkpoints are not extra seeds)
+    assert all(r["episodes"] == 2 for r in doc["rows"])
     assert (tmp_path / "results.md").is_file()
 
 

@@ -270,8 +270,11 @@ def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
 
 
 def _run_models(zips: list[Path]) -> list[Path]:
-    """The zips of a folder search, one per training run: a run's checkpoints/ are skipped,
-    and its final.zip is skipped when it has best/best_model.zip (what the grid benchmarks)."""
+    """The zips of a folder search, one per training run.
+
+    A run's checkpoints/ are skipped, and its final.zip when it has best/best_model.zip (the
+    model the grid benchmarks).
+    """
     out = []
     for z in zips:
         if "checkpoints" in z.parent.parts[-1:]:

@@ -277,7 +277,7 @@ def _run_models(zips: list[Path]) -> list[Path]:
     """
     out = []
     for z in zips:
-        if "checkpoints" in z.parent.parts[-1:]:
+        if z.parent.name == "checkpoints":
             continue
         if z.name == "final.zip" and (z.parent / "best" / "best_model.zip").is_file():
             continue

@@ -7,9 +7,11 @@ sidecar ``<model>.json`` beside it, readable without unzipping.
 
 from __future__ import annotations
 
+import io
 import json
 import platform
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -50,18 +52,44 @@ def build_metadata(config: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
     }
 
 
+#: the metadata key holding the tensor digest of the zip's ``policy.pth``
+DIGEST_KEY = "policy_sha256"
+
+
+def with_metadata(blob: bytes, metadata: Mapping[str, Any]) -> bytes:
+    """The zip ``blob`` with ``metadata`` (plus ``policy_sha256``) as its metadata entry."""
+    from agents.safe_load import network_digest
+
+    doc = metadata_json(metadata, network_digest(io.BytesIO(blob)))
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(blob)) as src, \
+            zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as dst:
+        for name in src.namelist():
+            if name != META_ENTRY:
+                dst.writestr(name, src.read(name))
+        dst.writestr(META_ENTRY, doc)
+    return out.getvalue()
+
+
+def metadata_json(metadata: Mapping[str, Any], digest: str) -> str:
+    """The metadata document with the network digest, as written into zip and sidecar."""
+    return json.dumps({**metadata, DIGEST_KEY: digest}, indent=2, sort_keys=True, default=str)
+
+
 def stamp_model(path: str | Path, metadata: Mapping[str, Any]) -> None:
-    """Embed ``metadata`` in the model zip (replacing an older entry) and write the sidecar."""
+    """Embed ``metadata`` in the model zip (replacing an older entry) and write the sidecar.
+
+    The metadata gets ``policy_sha256``, the tensor digest of the zip's ``policy.pth``
+    (:func:`crowdnav_mif.predictors.weights.state_digest`), which :func:`load_model` checks.
+    """
     path = Path(path)
     from crowdnav_mif.io import atomic_write
 
-    doc = json.dumps(metadata, indent=2, sort_keys=True, default=str)
-    with zipfile.ZipFile(path) as zf:
-        entries = {n: zf.read(n) for n in zf.namelist() if n != META_ENTRY}
-    with atomic_write(path) as fh, zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, data in entries.items():
-            zf.writestr(name, data)
-        zf.writestr(META_ENTRY, doc)
+    blob = with_metadata(path.read_bytes(), metadata)
+    with zipfile.ZipFile(io.BytesIO(blob)) as zf:
+        doc = zf.read(META_ENTRY).decode("utf-8")
+    with atomic_write(path) as fh:
+        fh.write(blob)
     with atomic_write(path.with_suffix(".json"), "w") as fh:
         fh.write(doc + "\n")
 
@@ -82,11 +110,10 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
             raw = zf.read(META_ENTRY) if META_ENTRY in zf.namelist() else None
         if raw is not None:
             return _checked_meta(json.loads(raw.decode("utf-8")), path)
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, RuntimeError) as exc:
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, RuntimeError, zlib.error) as exc:
         if isinstance(exc, PolicyLoadError):
             raise
-        raise PolicyLoadError(f"unreadable policy zip {path}: {type(exc).__name__}: {exc}") \
-            from exc
+        raise PolicyLoadError(f"unreadable policy zip {path}: {one_line(exc)}") from None
     side = path.with_suffix(".json")
     if side.is_file():
         try:
@@ -109,20 +136,107 @@ def _checked_meta(meta: Any, where: Path) -> dict[str, Any]:
     return meta
 
 
-def load_model(path: str | Path, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
-    """Load an SB3 PPO zip and its metadata (no env needed: spaces are stored in the zip).
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` of an exception on one line (torch's messages span many)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:300]}"
+
+
+def verify_network(path: Path, meta: Mapping[str, Any], trust_pickle: bool = False) -> str:
+    """The digest of the zip's ``policy.pth``, checked against the metadata; finite weights.
+
+    Raises:
+        PolicyLoadError: the network is unreadable (or holds pickled code), holds a
+            non-finite weight, or its digest differs from (or is missing in) the metadata;
+            a missing digest passes only with ``trust_pickle`` (a file you vouch for).
+    """
+    import torch
+
+    from agents.safe_load import NETWORK_ENTRY, read_network
+    from crowdnav_mif.predictors.weights import state_digest
+
+    try:
+        state = read_network(path)
+    except Exception as exc:  # noqa: BLE001  (zipfile, torch's unpickler, anything)
+        raise PolicyLoadError(f"cannot read the network '{NETWORK_ENTRY}' of policy {path}: "
+                              f"{one_line(exc)}") from None
+    for name, t in state.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise PolicyLoadError(f"policy {path}: non-finite weights in '{name}' of "
+                                  f"'{NETWORK_ENTRY}'; refusing it")
+    got, want = state_digest(state), meta.get(DIGEST_KEY)
+    if want is None and not trust_pickle:
+        raise PolicyLoadError(
+            f"policy {path}: its metadata records no digest of '{NETWORK_ENTRY}' (saved before "
+            "digests); re-stamp a zip you made with `python -m agents.artifact restamp PATH`")
+    if want is not None and got != want:
+        raise PolicyLoadError(
+            f"policy {path}: '{NETWORK_ENTRY}' does not match the digest its metadata records "
+            f"({got[:12]}... vs {str(want)[:12]}...): another or a corrupted network")
+    return got
+
+
+def load_model(path: str | Path, device: str = "cpu", env: Any = None,
+               spaces: tuple[Any, Any] | None = None, trust_pickle: bool | None = None,
+               **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+    """Load an SB3 PPO zip and its metadata without unpickling anything.
+
+    Every serialised SB3 entry is rebuilt from the recorded config
+    (:func:`agents.safe_load.load_ppo`); the network is read with ``weights_only=True``,
+    must be finite and must match the digest the metadata records.
+
+    Args:
+        path: the zip.
+        device: torch device.
+        env: an env to attach (resuming training); its spaces are used.
+        spaces: (observation, action) spaces without an env (default: the recorded env's).
+        trust_pickle: load the SB3 way, running the zip's pickles (None:
+            ``$CROWDNAV_MIF_TRUST_PICKLE``, which the CLI's ``--trust-pickle`` sets).
+        kwargs: more ``PPO.load`` keyword arguments.
 
     Raises:
         FileNotFoundError: no model at ``path``.
-        PolicyLoadError: a zip that SB3 cannot load (the message names the file); the zip's
-            CRC-32 per entry catches corrupted bytes.
+        PolicyLoadError: a zip that cannot be loaded safely; one line naming the file.
     """
-    from stable_baselines3 import PPO
+    from agents.safe_load import load_ppo, trust_pickle_default
 
+    trust = trust_pickle_default() if trust_pickle is None else bool(trust_pickle)
+    path = Path(path)
     meta = read_metadata(path)
+    verify_network(path, meta, trust)
     try:
-        model = PPO.load(str(path), device=device, print_system_info=False)
-    except Exception as exc:  # noqa: BLE001  (zipfile, json, pickle and torch errors alike)
-        raise PolicyLoadError(f"cannot load policy {path}: {type(exc).__name__}: {exc}") \
-            from exc
+        model = load_ppo(path, meta["config"], env=env, spaces=spaces, device=device,
+                         trust_pickle=trust, **kwargs)
+    except PolicyLoadError:
+        raise
+    except Exception as exc:  # noqa: BLE001  (zipfile, json, config and torch errors alike)
+        raise PolicyLoadError(f"cannot load policy {path}: {one_line(exc)}") from None
     return model, meta
+
+
+def restamp(path: str | Path) -> str:
+    """Add the ``policy.pth`` digest to the metadata of a zip you made; returns the digest.
+
+    Reads only JSON and ``weights_only`` tensors; the network bytes stay as they are.
+    """
+    path = Path(path)
+    meta = read_metadata(path)
+    stamp_model(path, {k: v for k, v in meta.items() if k != DIGEST_KEY})
+    return str(read_metadata(path)[DIGEST_KEY])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.artifact restamp PATH...``: add digests to trusted zips."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m agents.artifact")
+    ap.add_argument("command", choices=["restamp"])
+    ap.add_argument("paths", nargs="+", type=Path)
+    args = ap.parse_args(argv)
+    for p in args.paths:
+        print(f"{p}: policy_sha256 {restamp(p)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -384,6 +384,7 @@ class PolicySetup:
 def load_policy(
     path: str | Path, env_overrides: Mapping[str, Any] | None = None,
     deterministic: bool = True, name: str | None = None, check_data: bool = True,
+    trust_pickle: bool | None = None,
 ) -> PolicySetup:
     """A saved SB3 zip as a :class:`PolicySetup`, using only what the zip carries.
 
@@ -392,18 +393,24 @@ def load_policy(
     options re-applied. A model trained on the Edinburgh data never runs on the synthetic
     crowd (``check_data``): without a data directory it is an error.
 
+    The zip is loaded without unpickling (:func:`agents.artifact.load_model`): its
+    serialised entries are rebuilt from the recorded config, the network digest and
+    finiteness are checked. ``trust_pickle`` (None: ``$CROWDNAV_MIF_TRUST_PICKLE``) loads
+    it the SB3 way instead, running its pickles.
+
     Raises:
         FileNotFoundError, agents.artifact.PolicyLoadError: no loadable model at ``path``.
         DataNotFoundError: the model needs the real data and none is configured.
     """
-    from agents.artifact import load_model
+    from agents.artifact import load_model, read_metadata
     from agents.config import heldout_env_config, obs_options
 
-    model, meta = load_model(path)
+    meta = read_metadata(path)
     cfg = meta["config"]
     env_cfg = heldout_env_config(cfg, **dict(env_overrides or {}))
     if check_data:
         require_training_data(path, meta, env_cfg)
+    model, meta = load_model(path, trust_pickle=trust_pickle)
     return PolicySetup(SB3Policy(model, name=name or str(cfg.get("name", "ppo")),
                                  deterministic=deterministic),
                        str(cfg["env_id"]), env_cfg, obs_options(cfg), dict(meta))

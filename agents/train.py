@@ -37,9 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.artifact import build_metadata, stamp_model
+from agents.artifact import build_metadata, stamp_model, with_metadata
 from agents.config import eval_env_config, obs_options, run_name, validate_env_configs
 from agents.rollout import EpisodeSeeds, make_env  # noqa: F401  (public here too)
+from agents.safe_load import learning_rate_of, policy_kwargs_of
 from crowdnav_mif.io import atomic_write
 
 
@@ -81,13 +82,28 @@ class TrainingInterrupted(KeyboardInterrupt):
         self.checkpoint, self.timesteps = checkpoint, timesteps
 
 
-def save_model_atomic(model: Any, path: str | Path) -> Path:
-    """``model.save`` into memory, then an atomic write of ``path`` (never half-written)."""
+def save_model_atomic(model: Any, path: str | Path,
+                      metadata: Mapping[str, Any] | None = None) -> Path:
+    """``model.save`` into memory, then an atomic write of ``path`` (never half-written).
+
+    With ``metadata`` the zip carries it (and the digest of its network) as its
+    ``crowdnav_mif.json`` entry, so a checkpoint loads pickle-free and verified like a
+    final model.
+    """
     buf = io.BytesIO()
     model.save(buf)
+    blob = buf.getvalue()
+    if metadata is not None:
+        blob = with_metadata(blob, metadata)
     with atomic_write(path) as fh:
-        fh.write(buf.getvalue())
+        fh.write(blob)
     return Path(path)
+
+
+def checkpoint_metadata(config: Mapping[str, Any], timesteps: int) -> dict[str, Any]:
+    """What a checkpoint zip records: the run's config, seed and step count."""
+    return {"format": 1, "config": dict(config), "seed": int(config["seed"]),
+            "timesteps": int(timesteps), "checkpoint": True}
 
 
 def checkpoint_path(run_dir: Path, timesteps: int) -> Path:
@@ -101,24 +117,27 @@ def _atomic_callbacks():
     class AtomicCheckpoint(BaseCallback):
         """SB3's CheckpointCallback, but each zip is written atomically."""
 
-        def __init__(self, save_freq: int, run_dir: Path) -> None:
+        def __init__(self, save_freq: int, run_dir: Path, config: Mapping[str, Any]) -> None:
             super().__init__()
-            self.save_freq, self.run_dir = save_freq, run_dir
+            self.save_freq, self.run_dir, self.config = save_freq, run_dir, config
 
         def _on_step(self) -> bool:
             if self.n_calls % self.save_freq == 0:
-                save_model_atomic(self.model, checkpoint_path(self.run_dir, self.num_timesteps))
+                n = self.num_timesteps
+                save_model_atomic(self.model, checkpoint_path(self.run_dir, n),
+                                  checkpoint_metadata(self.config, n))
             return True
 
     class SaveBest(BaseCallback):
-        """``callback_on_new_best``: the best model, written atomically."""
+        """``callback_on_new_best``: the best model, written atomically (with metadata)."""
 
-        def __init__(self, path: Path) -> None:
+        def __init__(self, path: Path, config: Mapping[str, Any]) -> None:
             super().__init__()
-            self.path = path
+            self.path, self.config = path, config
 
         def _on_step(self) -> bool:
-            save_model_atomic(self.model, self.path)
+            n = int(self.model.num_timesteps)
+            save_model_atomic(self.model, self.path, checkpoint_metadata(self.config, n))
             return True
 
     return AtomicCheckpoint, SaveBest
@@ -180,7 +199,7 @@ def _eval_callback(config: Mapping[str, Any], run_dir: Path, resume: bool, start
     _, save_best = _atomic_callbacks()
     cb = HeldOutEval(
         eval_vec, n_eval_episodes=int(tr["n_eval_episodes"]), eval_freq=freq,
-        callback_on_new_best=save_best(run_dir / "best" / "best_model.zip"),
+        callback_on_new_best=save_best(run_dir / "best" / "best_model.zip", config),
         log_path=str(part), deterministic=True, verbose=0,
     )
     d = _resumed_curve(npz, notes) if resume and npz.is_file() else None
@@ -240,13 +259,17 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
 
 def _resume_model(config: Mapping[str, Any], env: Any, run_dir: Path, tb: str | None,
                   notes: list[str]) -> tuple[Any, Path | None]:
-    """The newest checkpoint that loads (each newer one that does not gets a warning)."""
-    from stable_baselines3 import PPO
+    """The newest checkpoint that loads (each newer one that does not gets a warning).
+
+    Loaded like any policy (:func:`agents.artifact.load_model`: pickle-free, network digest
+    checked), with the run's own config rebuilding SB3's serialised entries.
+    """
+    from agents.artifact import load_model
 
     for ckpt in checkpoints(run_dir):
         try:
-            model = PPO.load(str(ckpt), env=env, device=config["ppo"]["device"],
-                             tensorboard_log=tb)
+            model, _ = load_model(ckpt, device=config["ppo"]["device"], env=env,
+                                  tensorboard_log=tb)
         except Exception as exc:  # noqa: BLE001  (a torn zip raises anything from zipfile to torch)
             notes.append(f"warning: skipping invalid checkpoint {ckpt}: "
                          f"{type(exc).__name__}: {exc}")
@@ -272,36 +295,8 @@ def _build_model(config: Mapping[str, Any], env: Any, run_dir: Path, resume: boo
     policy = kw.pop("policy")
     kw["learning_rate"] = learning_rate_of(kw.pop("lr_schedule", "constant"), kw["learning_rate"],
                                            kw.pop("lr_final_fraction", 0.0))
-    kw["policy_kwargs"] = {**kw.get("policy_kwargs", {}), **_extractor_kwargs(config)}
+    kw["policy_kwargs"] = policy_kwargs_of(config)
     return PPO(policy, env, seed=int(config["seed"]), tensorboard_log=tb, verbose=0, **kw), None
-
-
-def learning_rate_of(schedule: str, lr: float, final_fraction: float = 0.0) -> Any:
-    """PPO's ``learning_rate``: the float itself, or SB3's linear schedule of progress.
-
-    ``"linear"`` goes from ``lr`` at the start to ``final_fraction * lr`` at the end of
-    ``total_timesteps`` (SB3 passes the remaining progress, 1 -> 0; a resumed run continues
-    where its progress is, since ``learn(reset_num_timesteps=False)`` counts from the start).
-    """
-    if schedule == "constant":
-        return float(lr)
-    if schedule == "linear":
-        from stable_baselines3.common.utils import LinearSchedule
-
-        return LinearSchedule(float(lr), float(lr) * float(final_fraction), 1.0)
-    raise ValueError(f"unknown ppo.lr_schedule {schedule!r} (known: constant, linear)")
-
-
-def _extractor_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
-    from agents.features import EXTRACTORS
-
-    feat = config.get("features", {"type": "flat"})
-    if feat["type"] not in EXTRACTORS:
-        raise ValueError(f"unknown features.type '{feat['type']}' (known: {', '.join(EXTRACTORS)})")
-    cls = EXTRACTORS[feat["type"]]
-    if cls is None:
-        return {}
-    return {"features_extractor_class": cls, "features_extractor_kwargs": dict(feat["kwargs"])}
 
 
 def read_curve(run_dir: Path) -> list[dict[str, float]]:
@@ -364,7 +359,7 @@ def train(
         callbacks: list[Any] = []
         if int(tr["checkpoint_freq"]) > 0:
             callbacks.append(checkpoint_cls(
-                max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir))
+                max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir, config))
         if int(tr["eval_freq"]) > 0:
             callbacks.append(_eval_callback(config, run_dir, ckpt is not None,
                                             int(model.num_timesteps), notes))
@@ -386,12 +381,14 @@ def train(
                     )
             except KeyboardInterrupt:
                 interrupted = True
-                saved = save_model_atomic(model, checkpoint_path(run_dir,
-                                                                 model.num_timesteps))
+                n = int(model.num_timesteps)
+                saved = save_model_atomic(model, checkpoint_path(run_dir, n),
+                                          checkpoint_metadata(config, n))
                 raise TrainingInterrupted(saved, int(model.num_timesteps)) from None
             # the newest checkpoint is the end: a later --resume with a larger budget
             # continues from here, not from the last periodic checkpoint
-            save_model_atomic(model, checkpoint_path(run_dir, model.num_timesteps))
+            n = int(model.num_timesteps)
+            save_model_atomic(model, checkpoint_path(run_dir, n), checkpoint_metadata(config, n))
         wall = time.perf_counter() - t0
     finally:
         if interrupted:  # workers may have died with the Ctrl-C: closing must not hide it

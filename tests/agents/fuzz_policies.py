@@ -18,6 +18,18 @@ import numpy as np
 from byte_corruption import KINDS, corrupt_bytes
 
 
+def standin_config(**ppo: object) -> dict:
+    """A recorded agent config for a small PPO on the stand-in env (SB3's defaults)."""
+    from standin_env import STANDIN
+
+    from agents.config import default_config
+
+    cfg = default_config()
+    cfg.update(env_id=STANDIN, env={})
+    cfg["ppo"].update(learning_rate=3e-4, clip_range=0.2, policy_kwargs={"net_arch": [8]}, **ppo)
+    return cfg
+
+
 def _rezip(data: bytes, drop: str | None = None, replace: dict[str, bytes] | None = None):
     out = io.BytesIO()
     with zipfile.ZipFile(io.BytesIO(data)) as src, zipfile.ZipFile(out, "w") as dst:

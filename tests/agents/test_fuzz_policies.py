@@ -5,6 +5,7 @@ from __future__ import annotations
 import fuzz_policies
 import gymnasium as gym
 import pytest
+from fuzz_policies import standin_config
 from standin_env import STANDIN
 
 from agents.artifact import META_ENTRY, PolicyLoadError, load_model, stamp_model
@@ -20,7 +21,7 @@ def small_policy(tmp_path_factory):
                 policy_kwargs={"net_arch": [8]})
     path = d / "small.zip"
     model.save(path)
-    stamp_model(path, {"format": 1, "config": {"env_id": STANDIN}, "seed": 0})
+    stamp_model(path, {"format": 1, "config": standin_config(), "seed": 0})
     path.with_suffix(".json").unlink()
     return path
 

@@ -18,7 +18,8 @@ Weights are verified, not trusted: :func:`load_net` compares each file's SHA-256
 (:func:`write_model_cards` writes it, so re-shipping with it keeps the check passing). In
 the shipped directory a file must be in the card; elsewhere files the card lists are checked.
 Each checkpoint also stores ``state_sha256``, a digest of its tensors taken at save time and
-checked on load, so bit flips inside the weights fail even where no card is.
+checked on load, card or no card, so bit flips inside the weights fail even where no card
+is; a file without it is refused, and so is one with a NaN or infinite weight.
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         obj = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for truncated/garbage files
-        raise CheckpointError(f"corrupt checkpoint {p}: {type(exc).__name__}: {exc}") from exc
+        text = " ".join(str(exc).split())[:300]  # torch's messages span many lines
+        raise CheckpointError(f"corrupt checkpoint {p}: {type(exc).__name__}: {text}") from None
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         fmt = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
         raise CheckpointError(f"{p} is not a crowdnav-mif checkpoint (format {fmt!r})")
@@ -167,15 +169,7 @@ def load_net(
         raise CheckpointError(f"{p} holds a '{obj.get('kind')}' model, expected '{kind}'")
     if stage is not None and obj.get("stage") != stage:
         raise CheckpointError(f"{p} holds WLSTM stage {obj.get('stage')}, expected {stage}")
-    want = obj.get("state_sha256")  # written since checkpoints carry it; older ones lack it
-    if want is not None:
-        try:
-            got = state_digest(obj["state_dict"])
-        except (KeyError, TypeError, AttributeError, RuntimeError) as exc:
-            raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from exc
-        if got != want:
-            raise CheckpointError(f"corrupt checkpoint {p}: the weights' digest does not match "
-                                  "the one stored at save time")
+    check_state(p, obj)
     try:
         net = build_net(kind, obj.get("config"))
         net.load_state_dict(obj["state_dict"], strict=True)
@@ -184,6 +178,46 @@ def load_net(
     meta = {k: v for k, v in obj.items() if k != "state_dict"}
     meta["path"], meta["sha256"] = str(p), digest
     return net.to(device).eval(), meta
+
+
+def check_state(p: Path, obj: dict[str, Any]) -> None:
+    """The checkpoint's tensors match the ``state_sha256`` it carries and are finite.
+
+    Raises:
+        CheckpointError: no digest (saved before digests: re-save it with
+            :func:`reship`), a digest mismatch, or a NaN/inf weight; names the file.
+    """
+    want = obj.get("state_sha256")
+    if not isinstance(want, str):
+        raise CheckpointError(f"unverifiable checkpoint {p}: it carries no state_sha256 "
+                              "digest of its tensors (re-save it with weights.reship)")
+    state = obj.get("state_dict")
+    try:
+        got = state_digest(state)  # type: ignore[arg-type]
+    except (KeyError, TypeError, AttributeError, RuntimeError) as exc:
+        raise CheckpointError(f"mismatched checkpoint {p}: {exc}") from None
+    if got != want:
+        raise CheckpointError(f"corrupt checkpoint {p}: the weights' digest does not match "
+                              "the one stored at save time")
+    for name, t in state.items():  # type: ignore[union-attr]
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise CheckpointError(f"corrupt checkpoint {p}: non-finite weights in '{name}'")
+
+
+def reship(path: str | os.PathLike[str]) -> str:
+    """Re-save a checkpoint you trust with the ``state_sha256`` of its tensors; the digest.
+
+    The tensors are unchanged (the digest is of what is there); regenerate the directory's
+    model card afterwards (:func:`write_model_cards`), since the file's bytes change.
+    """
+    p = Path(path)
+    obj = read_checkpoint(p)
+    obj["state_sha256"] = state_digest(obj["state_dict"])
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    with atomic_write(p, "wb") as fh:
+        fh.write(buf.getvalue())
+    return obj["state_sha256"]
 
 
 def _is_shipped(p: Path) -> bool:

@@ -54,6 +54,9 @@ def build_metadata(config: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
 
 #: the metadata key holding the tensor digest of the zip's ``policy.pth``
 DIGEST_KEY = "policy_sha256"
+#: the largest weight magnitude a policy network may hold: trained PPO networks stay O(1)
+#: (the shipped ones below 2); 1e30 weights give NaN actions at the first step
+MAX_WEIGHT = 1e4
 
 
 def with_metadata(blob: bytes, metadata: Mapping[str, Any]) -> bytes:
@@ -161,9 +164,15 @@ def verify_network(path: Path, meta: Mapping[str, Any], trust_pickle: bool = Fal
         raise PolicyLoadError(f"cannot read the network '{NETWORK_ENTRY}' of policy {path}: "
                               f"{one_line(exc)}") from None
     for name, t in state.items():
-        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+        if not t.is_floating_point():
+            continue
+        if not bool(torch.isfinite(t).all()):
             raise PolicyLoadError(f"policy {path}: non-finite weights in '{name}' of "
                                   f"'{NETWORK_ENTRY}'; refusing it")
+        if t.numel() and float(t.abs().max()) > MAX_WEIGHT:
+            raise PolicyLoadError(f"policy {path}: implausible weights in '{name}' of "
+                                  f"'{NETWORK_ENTRY}' (|w| = {float(t.abs().max()):.3g} > "
+                                  f"{MAX_WEIGHT:g}); refusing it")
     got, want = state_digest(state), meta.get(DIGEST_KEY)
     if want is None and not trust_pickle:
         raise PolicyLoadError(

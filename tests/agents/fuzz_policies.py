@@ -83,3 +83,74 @@ def run_fuzz(tmp: Path, original: Path, seed: int, n: int, load_model, meta_entr
         if not good:
             bad.append((name, what))
     return counts, bad
+
+
+# --- hostile zips: a pickle payload in each serialised entry (issue 25) -------------------
+
+class Payload:
+    """Unpickling this runs ``touch <marker>``: the proof that a pickle executed."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def pickle_payload(marker: Path) -> str:
+    """The base64 cloudpickle of a :class:`Payload`, as SB3 writes ``:serialized:``."""
+    import base64
+
+    import cloudpickle
+
+    return base64.b64encode(cloudpickle.dumps(Payload(marker))).decode()
+
+
+def torch_payload(marker: Path) -> bytes:
+    """A ``torch.save`` file whose unpickling runs the payload (for the ``.pth`` entries)."""
+    import torch
+
+    buf = io.BytesIO()
+    torch.save({"weight": Payload(marker)}, buf)
+    return buf.getvalue()
+
+
+def serialised_entries(zip_bytes: bytes) -> list[str]:
+    """The entries of a zip's ``data`` that SB3 stores with cloudpickle."""
+    with zipfile.ZipFile(io.BytesIO(zip_bytes)) as zf:
+        data = json.loads(zf.read("data"))
+    return sorted(k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v)
+
+
+def with_data_entry(zip_bytes: bytes, key: str, payload: str, new: bool = False) -> bytes:
+    """The zip with ``data[key]``'s pickle replaced by ``payload`` (or a new entry ``key``)."""
+    with zipfile.ZipFile(io.BytesIO(zip_bytes)) as zf:
+        data = json.loads(zf.read("data"))
+    if new or key not in data or not isinstance(data[key], dict):
+        data[key] = {":type:": "<class 'object'>", ":serialized:": payload}
+    else:
+        data[key] = {**data[key], ":serialized:": payload}
+    return _rezip(zip_bytes, replace={"data": json.dumps(data).encode()})
+
+
+def hostile_zips(zip_bytes: bytes, marker_dir: Path):
+    """``(what, entry, bytes, marker)`` for a payload in every serialised entry, in every
+    ``.pth`` file, and as a pickled value of a plain entry and of a new entry."""
+    for key in serialised_entries(zip_bytes):
+        m = marker_dir / f"data.{key}"
+        yield "serialised entry", key, with_data_entry(zip_bytes, key, pickle_payload(m)), m
+    with zipfile.ZipFile(io.BytesIO(zip_bytes)) as zf:
+        pths = sorted(n for n in zf.namelist() if n.endswith(".pth"))
+    for name in pths:
+        m = marker_dir / name
+        yield "network file", name, _rezip(zip_bytes, replace={name: torch_payload(m)}), m
+    for key, new in (("gamma", False), ("evil", True)):
+        m = marker_dir / f"data.{key}"
+        yield "plain/new entry", key, with_data_entry(zip_bytes, key, pickle_payload(m), new), m
+
+
+def replace_entry(zip_bytes: bytes, name: str, data: bytes) -> bytes:
+    """The zip with entry ``name`` replaced by ``data``."""
+    return _rezip(zip_bytes, replace={name: data})

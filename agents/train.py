@@ -321,6 +321,7 @@ def read_curve(run_dir: Path) -> list[dict[str, float]]:
 def train(
     config: Mapping[str, Any], out_dir: str | Path = "runs", resume: bool = False,
     callback: Callable[..., Any] | None = None, log: Callable[[str], None] | None = None,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Train PPO for ``config["train"]["total_timesteps"]`` env steps (resumable).
 
@@ -332,12 +333,17 @@ def train(
             steps already done.
         callback: an extra SB3 callback.
         log: where resume notes go as they happen (default: stderr).
+        overwrite: replace a run already in the run directory (its models, checkpoints,
+            curve and logs are deleted first); without it and without ``resume`` such a
+            directory is an error.
 
     Returns:
         A :class:`TrainResult`; the final and best models carry their metadata.
 
     Raises:
         TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the steps done was saved.
+        RunExistsError: the run directory holds a run, and neither ``resume`` nor
+            ``overwrite`` was asked for.
     """
     import torch
 
@@ -345,7 +351,7 @@ def train(
     validate_env_configs(config)  # in the parent, before any worker starts
     torch.set_num_threads(int(config["train"]["torch_threads"]))
     run_dir = Path(out_dir) / run_name(config)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    claim_run_dir(run_dir, resume, overwrite)
     with atomic_write(run_dir / "config.json", "w") as fh:
         fh.write(json.dumps(config, indent=2, default=str) + "\n")
     tr = config["train"]
@@ -411,6 +417,42 @@ def train(
         run_dir, final, best if best.is_file() else None, int(model.num_timesteps), wall,
         done / wall if wall > 0 else float("nan"), curve, ckpt, notes, data_source,
     )
+
+
+class RunExistsError(FileExistsError):
+    """A training run directory that already holds a run (names it)."""
+
+
+#: what a run directory holds (docs at the top of this module)
+RUN_ENTRIES = ("config.json", "final.zip", "final.json", "checkpoints", "best", "eval", "tb")
+
+
+def holds_run(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a trained model: final, best or a checkpoint.
+
+    A ``config.json`` alone (a start that failed before training) is not a run.
+    """
+    d = Path(run_dir)
+    return ((d / "final.zip").exists() or (d / "best" / "best_model.zip").exists()
+            or bool(checkpoints(d)))
+
+
+def claim_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> None:
+    """Create ``run_dir`` for a run: a run already there is resumed, replaced or an error."""
+    import shutil
+
+    if holds_run(run_dir) and not resume:
+        if not overwrite:
+            raise RunExistsError(
+                f"{run_dir} already holds a training run; pass --resume to continue it or "
+                "--overwrite to replace it")
+        for name in RUN_ENTRIES:
+            p = run_dir / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    run_dir.mkdir(parents=True, exist_ok=True)
 
 
 @contextlib.contextmanager

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from crowdnav_mif.cli.common import CLIError
+from crowdnav_mif.cli.trust import trust_scope
 from crowdnav_mif.engine import GridError
 
 #: command modules, in --help order
@@ -54,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with trust_scope(args):  # --trust-pickle holds for this command only
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

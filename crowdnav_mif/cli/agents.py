@@ -22,6 +22,7 @@ from crowdnav_mif.cli.common import (
     env_predictor_names,
     markdown_table,
 )
+from crowdnav_mif.cli.trust import add_trust_flag, check_out, check_predictor_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,6 +51,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
                    help="parallel envs (train.n_envs; the vec env is the config's train.vec_env)")
     p.add_argument("--out", default="runs", help="parent of the run directory (default runs)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a run already in the run folder (default: an error)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
     p.set_defaults(func=_train)
@@ -69,6 +72,7 @@ def _register_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed-start", type=int, default=0, help="first episode seed")
     p.add_argument("--density", type=int, default=None, help="override the density")
     p.add_argument("--csv", default=None, metavar="PATH", help="write per-episode records")
+    add_trust_flag(p)
     add_json_flag(p)
     p.set_defaults(func=_evaluate)
 
@@ -118,6 +122,9 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default benchmark_out; with --train results/benchmark)")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="finished cells are written here and reused (default: OUT/cells)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another grid in --out (default: an error)")
+    add_trust_flag(p)
     add_engine_flags(p)
     _register_training_grid(p)
     add_json_flag(p)
@@ -131,7 +138,8 @@ _TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": None, "envs": None, "assig
 #: flags of the evaluation-only benchmark: dest -> default
 _EVAL_ONLY = {"models": None, "planners": [], "forecast_mode": "auto", "online_forecasts": [],
               "predictor_config": [], "pedestrians": "replay", "seed_start": 0,
-              "trajectories": 1, "all_densities": False, "chunk": None, "cache": None}
+              "trajectories": 1, "all_densities": False, "chunk": None, "cache": None,
+              "overwrite": False}
 
 
 def _register_training_grid(p: argparse.ArgumentParser) -> None:
@@ -175,7 +183,7 @@ def _train(args: argparse.Namespace) -> int:
         assign.append("train.progress_bar=false")
     cfg = load_agent_config(args.config, assignments=assign)
     try:
-        res = train(cfg, out_dir=args.out, resume=args.resume)
+        res = train(cfg, out_dir=args.out, resume=args.resume, overwrite=args.overwrite)
     except TrainingInterrupted as exc:
         print(f"crowdnav-mif train: {exc}", file=sys.stderr)
         return 130
@@ -265,6 +273,7 @@ def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
             raise CLIError(f"--predictor-config {name}: not JSON: {exc}") from exc
         if not isinstance(cfg, dict):
             raise CLIError(f"--predictor-config {name}: must be a JSON object, got {text!r}")
+        check_predictor_config(name, cfg)
         obs["predictor_config"] = cfg
     return {"observation": obs} if obs else {}
 
@@ -381,6 +390,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         parts = [part for c in cells for part in split_cell(c, args.chunk)]
         # chunk by chunk across the rows, so that a stopped grid has the same seeds in each
         cells = sorted(parts, key=lambda c: c["episodes"]["start"])
+    check_out(args.out, cells, args.cache, args.overwrite)
     results = run_grid(cells, args.workers, progress=not args.json,
                        cache=args.cache or Path(args.out) / "cells", engine=engine)
     paths = write_outputs(results, args.out)

@@ -25,6 +25,7 @@ from crowdnav_mif.cli.common import (
     emit_json,
     markdown_table,
 )
+from crowdnav_mif.cli.trust import add_trust_flag
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_data_flag(p)
     add_json_flag(p)
+    add_trust_flag(p)
     p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     p.add_argument("--episodes", type=int, default=10,
                    help="held-out episodes per policy in the comparison (default 10)")

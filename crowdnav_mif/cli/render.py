@@ -12,6 +12,7 @@ import argparse
 from typing import Any
 
 from crowdnav_mif.cli.common import CLIError, add_data_flag, add_json_flag, emit_json
+from crowdnav_mif.cli.trust import add_trust_flag
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=int, default=1, help="keep every n-th frame (default 1)")
     add_data_flag(p)
     add_json_flag(p)
+    add_trust_flag(p)
     p.set_defaults(func=run)
 
 

@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import math
 import os
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -37,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
-from agents.stats import RATE_KEYS, summarize, summary_row
+from agents.stats import summarize, summary_row
 from crowdnav_mif.engine import Engine, GridError, TaskFailure, run_tasks
 
 
@@ -57,6 +56,19 @@ def baseline_cell(
         "policy_kwargs": dict(policy_kwargs), "record_trajectories": int(record_trajectories),
     }
 
+
+#: the standard table (``crowdnav-mif benchmark --sweep``): replayed pedestrians at four
+#: densities, the planner fed by every forecast, the baselines and the shipped policies at
+#: every density; MIF-WLSTM at its default config. Chunks of 50 episodes keep a stopped
+#: sweep's finished part, chunk by chunk across every row and density.
+SWEEP: dict[str, Any] = {
+    "densities": [1, 3, 6, 10],
+    "episodes": {1: 500, 3: 500, 6: 1000, 10: 1000},
+    "planners": ["none", "cv", "lm", "lstm", "mif-ilm", "mif-wlstm", "oracle"],
+    "baselines": ["stay", "straight", "orca"],
+    "chunk": 50,
+    "out": "results/benchmark/sweep",
+}
 
 #: env observation overrides of planner cells: 10 pedestrian slots (the default forecast
 #: spec, 4 s x 8 points x top 3, is kept so the cells share the forecast caches of PPO runs)
@@ -165,17 +177,21 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
         ``{"cell", "data" (the crowd: data_source, resolved data_dir, data_digest),
         "summary" (flat rates/means with CI bounds), "records" (per episode, each with the
         same data fields), "trajectories" (robot and pedestrian positions of the first
-        episodes), "wall_s"}``.
+        episodes), "why" (collision and near-miss events, :mod:`agents.why`; None for an
+        env the probe cannot read), "wall_s"}``.
     """
     import torch
 
     from agents.evaluate import episode_seeds
     from agents.rollout import crowd_provenance, run_episodes
+    from agents.why import WhyProbe, probe_supported
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     setup = cell_setup(cell)
     env = setup.make_env()
+    if probe_supported(env):
+        env = WhyProbe(env)
     try:
         eps = cell["episodes"]
         recs = run_episodes(env, setup.policy, episode_seeds(eps["n"], eps["start"]),
@@ -189,16 +205,56 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
          "pedestrians": [p.tolist() for p in r.pedestrians or []]}
         for r in recs if r.trajectory is not None
     ]
+    why = env.events if isinstance(env, WhyProbe) else None
     return {"cell": dict(cell), "data": data, "summary": summary_row(summarize(rows)),
-            "records": rows, "trajectories": trajs, "wall_s": time.perf_counter() - t0}
+            "records": rows, "trajectories": trajs, "why": why,
+            "wall_s": time.perf_counter() - t0}
+
+
+def cell_predictor(cell: Mapping[str, Any]) -> str:
+    """The predictor name of a cell's observation (``"none"`` when unset)."""
+    from agents.config import predictor_of
+
+    return predictor_of({"env": cell.get("env", {})})
 
 
 def cell_key(cell: Mapping[str, Any]) -> str:
-    """A cell's cache key: the cell itself and the digest of its model file."""
+    """A cell's cache key: the cell, its model file's digest and a plug-in's identity.
+
+    The identity of a plug-in predictor (distribution version and source digest) makes an
+    edited plug-in miss the cache instead of reusing a stale cell.
+    """
     from crowdnav_mif.io import file_digest, stable_hash
+    from crowdnav_mif.predictors.base import name_identity
 
     digest = file_digest(cell["model"]) if cell.get("model") else None
-    return stable_hash(dict(cell), digest)[:24]
+    ident = name_identity(cell_predictor(cell))
+    if ident is None:  # built-in predictors: the keys of every earlier run
+        return stable_hash(dict(cell), digest)[:24]
+    return stable_hash(dict(cell), digest, ident)[:24]
+
+
+def portable_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
+    """The cell with its predictor named so a worker process resolves it the same way.
+
+    A name registered only in this process (:func:`crowdnav_mif.predictors.register_predictor`)
+    becomes its class's ``module:Class`` (:func:`crowdnav_mif.predictors.portable_name`);
+    other names are kept. The label is unchanged.
+
+    Raises:
+        KeyError: an unknown predictor. PredictorError: a class no worker can import.
+    """
+    from crowdnav_mif.predictors import portable_name, predictor_class, predictor_entry
+
+    name = cell_predictor(cell)
+    entry = predictor_entry(name)
+    if entry.has_class:
+        predictor_class(name)  # importable here, before any worker starts
+    ported = portable_name(name)
+    if ported == name:
+        return dict(cell)
+    env = deep_update(dict(cell["env"]), {"observation": {"predictor": ported}})
+    return {**cell, "env": env}
 
 
 def _load_cached(cache: Path | None, cell: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -221,15 +277,21 @@ def _store(cache: Path | None, res: Mapping[str, Any]) -> None:
 def run_cell_task(task: Mapping[str, Any]) -> dict[str, Any]:
     """:func:`run_cell` on a worker, after checking the model file is the driver's.
 
-    ``task`` is ``{"cell", "model_digest"}``: the model travels as a path (relative paths
-    resolve in the driver's working directory, see :mod:`crowdnav_mif.engine`) and a
-    worker whose copy differs from the one the cell's key was made from refuses the cell.
+    ``task`` is ``{"cell", "model_digest", "predictor_identity"}``: the model travels as a
+    path (relative paths resolve in the driver's working directory, see
+    :mod:`crowdnav_mif.engine`) and a worker whose copy of the model, or of a plug-in
+    predictor, differs from the one the cell's key was made from refuses the cell.
     """
     from crowdnav_mif.io import file_digest
+    from crowdnav_mif.predictors.base import name_identity
 
     cell = task["cell"]
     if task.get("model_digest") and file_digest(cell["model"]) != task["model_digest"]:
         raise ValueError(f"model {cell['model']} on this worker differs from the driver's")
+    mine = name_identity(cell_predictor(cell))
+    if mine != task.get("predictor_identity"):
+        raise ValueError(f"predictor '{cell_predictor(cell)}' on this worker ({mine}) differs "
+                         f"from the driver's ({task.get('predictor_identity')})")
     return run_cell(cell)
 
 
@@ -271,6 +333,7 @@ def run_grid(
             ``<cache>/failed.json`` holds each failed cell with its error and traceback.
     """
     engine = (engine or Engine()).check()  # Ray missing: one line, before any cell runs
+    cells = [portable_cell(c) for c in cells]  # unknown predictors: before any cell runs
     check_distinct_models(cells)
     cache_dir = Path(cache) if cache is not None else None
     if cache_dir is not None:
@@ -292,9 +355,11 @@ def _run_todo(cells: Sequence[Mapping[str, Any]], todo: list[int], results: list
               bar: Any) -> list[TaskFailure]:
     """Run the missing cells, storing each as it arrives; returns the failures."""
     from crowdnav_mif.io import file_digest
+    from crowdnav_mif.predictors.base import name_identity
 
     tasks = [{"cell": dict(cells[i]),
-              "model_digest": file_digest(cells[i]["model"]) if cells[i].get("model") else None}
+              "model_digest": file_digest(cells[i]["model"]) if cells[i].get("model") else None,
+              "predictor_identity": name_identity(cell_predictor(cells[i]))}
              for i in todo]
     failures = []
     # Ctrl-C / SIGTERM: outstanding cells cancelled, workers ended, KeyboardInterrupt
@@ -419,79 +484,17 @@ def _order(label: str) -> tuple[int, str]:
     return (known.index(label) if label in known else len(known), label)
 
 
-def _pct(r: Mapping[str, Any], k: str) -> str:
-    if r["episodes"] == 0 or math.isnan(r.get(k, math.nan)):
-        return "n/a"
-    return f"{100 * r[k]:.1f} [{100 * r[k + '_low']:.1f}, {100 * r[k + '_high']:.1f}]"
-
-
-def _num(r: Mapping[str, Any], k: str, d: int = 2) -> str:
-    if math.isnan(r[k]):
-        return "n/a"
-    return f"{r[k]:.{d}f} ± {(r[k + '_high'] - r[k + '_low']) / 2:.{d}f}"
-
-
-_RATE_NAMES = {"at_fault": "at-fault collision"}
-
-
 def markdown_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
-    """The human table: rates in % with 95% Wilson CIs, means ± 95% t half-width."""
-    return [{
-        "policy": r["policy"], "density": f"x{r['density']}",
-        "trained at": ",".join(f"x{d}" for d in r.get("train_densities", [])) or "-",
-        "seeds": ",".join(map(str, r["train_seeds"])) or "-", "episodes": str(r["episodes"]),
-        **{f"{_RATE_NAMES.get(k, k)} % [95% CI]": _pct(r, k) for k in RATE_KEYS},
-        "collisions appeared/stopped/side-rear/drove-in": "/".join(
-            str(r.get(f"collisions_{k}", 0)) for k in
-            ("appeared", "stopped", "not_approaching", "robot_drove_in")),
-        "success by seed %": "/".join(map(str, r.get("success_by_seed", []))) if len(
-            r.get("success_by_seed", [])) > 1 else "-",
-        "time to goal [s]": _num(r, "time_to_goal"), "path [m]": _num(r, "path_length"),
-        "min dist [m]": _num(r, "min_distance"), "intrusion": _num(r, "intrusion_ratio", 3),
-    } for r in rows]
+    """The human table of pooled rows (:func:`agents.report.markdown_rows`)."""
+    from agents.report import markdown_rows as rows_md
+
+    return rows_md(rows)
 
 
-def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> dict[str, Path]:
-    """Write the tables and plots of a benchmark run; returns the written paths by name.
+def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
+                  reference: str | None = None) -> dict[str, Path]:
+    """Write the tables and plots of a run (:func:`agents.report.write_outputs`)."""
+    from agents.paired import REFERENCE
+    from agents.report import write_outputs as write
 
-    Files: ``results.md`` and ``results.csv`` (pooled per policy and density), ``cells.csv``
-    (per cell), ``episodes.csv`` (per episode), ``results.json``, ``rates.png``,
-    ``trajectories.png``.
-    """
-    from crowdnav_mif.io import markdown_table, write_csv
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    pooled = pooled_rows(results)
-    paths = {"markdown": out / "results.md", "pooled_csv": out / "results.csv",
-             "cells_csv": out / "cells.csv", "episodes_csv": out / "episodes.csv",
-             "json": out / "results.json"}
-    same = check_same_episodes(results)
-    paths["markdown"].write_text(
-        markdown_table(markdown_rows(pooled)) + "\n\nAll cells of a density saw the same "
-        f"episodes (seeds, starts, goals): {'yes' if same else 'NO'}.\n", encoding="utf-8")
-    write_csv(paths["pooled_csv"], [
-        {**r, "train_seeds": " ".join(map(str, r["train_seeds"])),
-         "train_densities": " ".join(map(str, r["train_densities"])),
-         "success_by_seed": " ".join(map(str, r["success_by_seed"]))} for r in pooled])
-    write_csv(paths["cells_csv"], [{**_cell_id(res), **res["summary"],
-                                     "wall_s": res["wall_s"]} for res in results])
-    write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
-                                       for rec in res["records"]])
-    paths["json"].write_text(json.dumps(
-        {"pooled": pooled, "cells": [{**_cell_id(r), **r["summary"]} for r in results],
-         "same_episodes": same}, indent=2, default=str) + "\n", encoding="utf-8")
-    from agents.plots import plot_rates, plot_trajectories
-
-    paths["rates_plot"] = plot_rates(pooled, out / "rates.png")
-    traj = plot_trajectories(results, out / "trajectories.png")
-    if traj is not None:
-        paths["trajectories_plot"] = traj
-    return paths
-
-
-def _cell_id(res: Mapping[str, Any]) -> dict[str, Any]:
-    c = res["cell"]
-    return {"policy": c["label"], "observation": c["observation"], "density": c["density"],
-            "train_seed": c["train_seed"], "train_density": c.get("train_density"),
-            "model": c["model"] or "", **res.get("data", {})}
+    return write(results, out_dir, REFERENCE if reference is None else reference)

@@ -33,7 +33,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from scripts.paired_outcomes import mcnemar_p
+from agents.stats import mcnemar_p
 
 #: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
 SOURCE_CONFIG: dict[str, dict[str, Any]] = {

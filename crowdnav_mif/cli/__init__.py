@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "fit_goal_stats",  # fit-goal-stats
     "render",  # render-episode
     "agents",  # train / evaluate / benchmark
+    "compare",  # compare (paired statistics, why-it-loses)
     "cache",  # cache build / info / clear
 )
 

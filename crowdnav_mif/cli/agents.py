@@ -19,9 +19,25 @@ from crowdnav_mif.cli.common import (
     check_number,
     emit_json,
     engine_of,
-    env_predictor_names,
     markdown_table,
 )
+
+
+def check_predictors(flag: str, names: list[str]) -> None:
+    """Raise :class:`CLIError` unless every name resolves to a predictor here.
+
+    A name is a built-in, ``none`` / ``oracle``, an entry point of the group
+    ``crowdnav_mif.predictors`` or a ``package.module:Class``; its class is imported now, in
+    the parent, so a typo or a broken plug-in fails before any worker starts.
+    """
+    from crowdnav_mif.predictors import predictor_class, predictor_entry
+
+    for name in names:
+        try:
+            if predictor_entry(name).has_class:
+                predictor_class(name)
+        except KeyError as exc:
+            raise CLIError(f"{flag}: {exc.args[0]}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,7 +80,8 @@ def _register_evaluate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("model", metavar="MODEL", help="MODEL.zip or a baseline name")
     p.add_argument("--predictor", default="none",
-                   help="forecasts the mpc planner reads (none, cv, oracle, mif-wlstm, ...)")
+                   help="forecasts the mpc planner reads (none, cv, oracle, mif-wlstm, ..., an "
+                   "installed plug-in's name, or package.module:Class)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed-start", type=int, default=0, help="first episode seed")
     p.add_argument("--density", type=int, default=None, help="override the density")
@@ -88,7 +105,8 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"])
     p.add_argument("--planners", nargs="*", default=[], metavar="PREDICTOR",
                    help="one mpc row per predictor whose forecasts it reads (none, cv, oracle, "
-                   "lstm, mif-ilm, mif-wlstm, ...)")
+                   "lstm, mif-ilm, mif-wlstm, ..., an installed plug-in's name from the entry-"
+                   "point group crowdnav_mif.predictors, or package.module:Class)")
     p.add_argument("--forecast-mode", default="auto", choices=["auto", "cached", "online"],
                    help="how planner cells get forecasts (online: no day cache is built; for "
                    "slow predictors on a few episodes)")
@@ -118,6 +136,15 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default benchmark_out; with --train results/benchmark)")
     p.add_argument("--cache", default=None, metavar="DIR",
                    help="finished cells are written here and reused (default: OUT/cells)")
+    p.add_argument("--reference", default=None, metavar="ROW",
+                   help="the row every row is paired against in the outputs (exact McNemar p, "
+                   "paired bootstrap interval; default: mpc + cv)")
+    p.add_argument("--sweep", action="store_true",
+                   help="the standard table (agents.benchmark.SWEEP): x1 x3 x6 x10, 500 "
+                   "episodes at x1/x3 and 1000 at x6/x10, planners none cv lm lstm mif-ilm "
+                   "mif-wlstm oracle, stay straight orca and the shipped policies at every "
+                   "density, in chunks of 50 (resumable) into results/benchmark/sweep; "
+                   "--densities, --episodes, --planners, --chunk and --out narrow or move it")
     add_engine_flags(p)
     _register_training_grid(p)
     add_json_flag(p)
@@ -131,7 +158,8 @@ _TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": None, "envs": None, "assig
 #: flags of the evaluation-only benchmark: dest -> default
 _EVAL_ONLY = {"models": None, "planners": [], "forecast_mode": "auto", "online_forecasts": [],
               "predictor_config": [], "pedestrians": "replay", "seed_start": 0,
-              "trajectories": 1, "all_densities": False, "chunk": None, "cache": None}
+              "trajectories": 1, "all_densities": False, "chunk": None, "cache": None,
+              "reference": None, "sweep": False}
 
 
 def _register_training_grid(p: argparse.ArgumentParser) -> None:
@@ -203,7 +231,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     check_number("--episodes", args.episodes, 1)
     check_number("--seed-start", args.seed_start, 0)
     check_number("--density", args.density, 1)
-    check_names("--predictor", [args.predictor], env_predictor_names())
+    check_predictors("--predictor", [args.predictor])
     if not Path(args.model).is_file():
         rows, meta = _evaluate_baseline(args)
     else:
@@ -311,8 +339,8 @@ def _check_benchmark(args: argparse.Namespace) -> None:
     from agents.baselines import BASELINES
 
     check_names("--baselines", args.baselines, BASELINES)
-    check_names("--planners", args.planners, env_predictor_names())
-    check_names("--online-forecasts", args.online_forecasts, env_predictor_names())
+    check_predictors("--planners", args.planners)
+    check_predictors("--online-forecasts", args.online_forecasts)
     for d in args.densities:
         check_number("--densities", d, 1)
     check_number("--episodes", args.episodes, 1)
@@ -341,6 +369,8 @@ def _benchmark(args: argparse.Namespace) -> int:
     _check_mode(args)
     if args.train:
         return _training_grid(args)
+    if args.sweep:
+        _apply_sweep(args)
     args.densities = [1, 3] if args.densities is None else args.densities
     args.episodes = 100 if args.episodes is None else args.episodes
     args.out = "benchmark_out" if args.out is None else args.out
@@ -359,20 +389,23 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     cells: list[dict[str, Any]] = []
     peds = {"pedestrians": args.pedestrians} if args.pedestrians != "replay" else {}
+    n_eps = getattr(args, "episodes_by_density", {})
     for d in args.densities:
-        cells += [baseline_cell(b, d, args.episodes, args.env_id, env=peds,
-                                seed_start=args.seed_start,
+        n = n_eps.get(d, args.episodes)
+        cells += [baseline_cell(b, d, n, args.env_id, env=peds, seed_start=args.seed_start,
                                 record_trajectories=args.trajectories) for b in args.baselines]
-        cells += [planner_cell(p, d, args.episodes, args.env_id,
-                               env={**_forecast_env(args, p), **peds},
+        cells += [planner_cell(p, d, n, args.env_id, env={**_forecast_env(args, p), **peds},
                                seed_start=args.seed_start, record_trajectories=args.trajectories)
                   for p in args.planners]
     for m in _find_models(args.models):
         for d in args.densities:
-            c = model_cell(m, args.episodes, d if args.all_densities else None,
+            c = model_cell(m, n_eps.get(d, args.episodes), d if args.all_densities else None,
                            args.seed_start, env=peds, record_trajectories=args.trajectories)
             if args.all_densities or c["density"] == d:
                 cells.append(c)
+    if args.reference is not None and args.reference not in {c["label"] for c in cells}:
+        raise CLIError(f"--reference '{args.reference}': no such row (rows: "
+                       f"{', '.join(dict.fromkeys(c['label'] for c in cells))})")
     if not cells:
         raise CLIError("nothing to benchmark: no models found and no baselines given")
     if args.chunk:
@@ -383,7 +416,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         cells = sorted(parts, key=lambda c: c["episodes"]["start"])
     results = run_grid(cells, args.workers, progress=not args.json,
                        cache=args.cache or Path(args.out) / "cells", engine=engine)
-    paths = write_outputs(results, args.out)
+    paths = write_outputs(results, args.out, args.reference)
     pooled = pooled_rows(results)
     if args.json:
         emit_json({"rows": pooled, "files": {k: str(v) for k, v in paths.items()}})
@@ -391,6 +424,20 @@ def _benchmark(args: argparse.Namespace) -> int:
     print(markdown_table(markdown_rows(pooled)))
     print(f"\nwritten: {', '.join(str(v) for v in paths.values())}")
     return 0
+
+
+def _apply_sweep(args: argparse.Namespace) -> None:
+    """``--sweep``: :data:`agents.benchmark.SWEEP`, narrowed by the flags given with it."""
+    from agents.benchmark import SWEEP
+
+    args.densities = list(SWEEP["densities"]) if args.densities is None else args.densities
+    args.episodes_by_density = {d: args.episodes or SWEEP["episodes"].get(d, 1000)
+                                for d in args.densities}
+    args.episodes = max(args.episodes_by_density.values())
+    args.planners = args.planners or list(SWEEP["planners"])
+    args.all_densities = True
+    args.chunk = args.chunk or SWEEP["chunk"]
+    args.out = args.out or SWEEP["out"]
 
 
 def _training_grid(args: argparse.Namespace) -> int:

@@ -23,6 +23,11 @@ import numpy as np
 from crowdnav_mif.config import merge_config
 from crowdnav_mif.data.types import DT
 from crowdnav_mif.forum import N_INTENTIONS
+from crowdnav_mif.predictors.identity import (
+    describe_predictor,
+    predictor_identity,
+)
+from crowdnav_mif.predictors.identity import target_of as _target
 
 
 class PredictorError(RuntimeError):
@@ -60,25 +65,45 @@ class Prediction:
         """Number of future steps."""
         return int(self.positions.shape[2])
 
-    def validate(self) -> Prediction:
-        """Check shapes, finiteness and normalisation; raise :class:`PredictorError` if off."""
-        n, s, h = self.positions.shape[:3]
-        if self.positions.shape != (n, s, h, 2) or self.ids.shape != (n,):
-            raise PredictorError(f"bad prediction shapes: positions {self.positions.shape}")
-        if self.weights.shape != (n, s) or self.intention.shape != (n, s):
-            raise PredictorError(
-                f"weights {self.weights.shape} / intention {self.intention.shape} != {(n, s)}"
-            )
-        if self.belief.shape != (n, N_INTENTIONS):
-            raise PredictorError(f"belief shape {self.belief.shape} != {(n, N_INTENTIONS)}")
-        for name in ("positions", "weights", "belief"):
-            if not np.isfinite(getattr(self, name)).all():
-                raise PredictorError(f"prediction {name} has NaN or inf")
-        if n and (
-            np.abs(self.weights.sum(1) - 1.0).max() > 1e-6
-            or np.abs(self.belief.sum(1) - 1.0).max() > 1e-6
-        ):
-            raise PredictorError("prediction weights or belief do not sum to 1")
+    def validate(self, where: str = "prediction", horizon: int | None = None) -> Prediction:
+        """Check shapes, dtypes, finiteness and normalisation; raise :class:`PredictorError`.
+
+        Args:
+            where: who made it, for the message (e.g. ``predictor 'stand-still' (pkg:Cls)``).
+            horizon: the horizon asked for [steps] (None: not checked).
+
+        Every message names ``where`` and the offending field, e.g.
+        ``predictor 'x' (pkg:X): Prediction.weights rows must sum to 1 (row 2 sums to 0.5)``.
+        """
+        def bad(field: str, what: str) -> PredictorError:
+            return PredictorError(f"{where}: Prediction.{field} {what}")
+
+        for field in ("ids", "positions", "weights", "intention", "belief"):
+            if not isinstance(getattr(self, field), np.ndarray):
+                raise bad(field, f"must be a numpy array, got {type(getattr(self, field))}")
+        pos = self.positions
+        if pos.ndim != 4 or pos.shape[3] != 2:
+            raise bad("positions", f"must have shape (n_peds, n_samples, horizon, 2), "
+                      f"got {pos.shape}")
+        n, s, h = pos.shape[:3]
+        if horizon is not None and h != horizon:
+            raise bad("positions", f"has horizon {h}, {horizon} steps were asked for")
+        for field, shape in (("ids", (n,)), ("weights", (n, s)), ("intention", (n, s)),
+                             ("belief", (n, N_INTENTIONS))):
+            if getattr(self, field).shape != shape:
+                raise bad(field, f"must have shape {shape}, got {getattr(self, field).shape}")
+        for field in ("ids", "intention"):
+            if not np.issubdtype(getattr(self, field).dtype, np.integer):
+                raise bad(field, f"must be integer, got dtype {getattr(self, field).dtype}")
+        for field in ("positions", "weights", "belief"):
+            if not np.isfinite(getattr(self, field)).all():
+                raise bad(field, "has NaN or inf")
+        for field in ("weights", "belief"):
+            arr = getattr(self, field)
+            if n and (arr.min() < 0 or np.abs(arr.sum(1) - 1.0).max() > 1e-6):
+                row = int(np.argmax(np.abs(arr.sum(1) - 1.0) + (arr.min(1) < 0)))
+                raise bad(field, f"rows must be >= 0 and sum to 1 (row {row} sums to "
+                          f"{float(arr[row].sum()):.6g})")
         return self
 
     def top_intentions(self, k: int) -> np.ndarray:
@@ -183,8 +208,18 @@ class Predictor(ABC):
         return {"dt": DT}  # [s] time step of updates
 
     def cache_key(self) -> dict[str, Any]:
-        """Everything that determines the outputs (name, config, weights digests)."""
-        return {"name": self.name, "config": self.config}
+        """Everything that determines the outputs (name, config, weights digests).
+
+        A plug-in (a class from outside this package) also carries its identity
+        (:func:`predictor_identity`: distribution version and a digest of its source), so
+        editing it never reuses stale forecasts. Caches read :func:`predictor_cache_key`,
+        which adds the identity even when a subclass overrides this method.
+        """
+        key: dict[str, Any] = {"name": self.name, "config": self.config}
+        ident = predictor_identity(type(self))
+        if ident is not None:
+            key["identity"] = ident
+        return key
 
     def reset(self, rng: np.random.Generator) -> None:
         """Forget all pedestrians; take ``rng`` for all further randomness."""
@@ -227,12 +262,25 @@ class Predictor(ABC):
         return self._hist[int(pid)].view()
 
     def predict(self, horizon: int) -> Prediction:
-        """Forecast ``horizon`` steps (int >= 1) for the pedestrians of the last update."""
+        """Forecast ``horizon`` steps (int >= 1) for the pedestrians of the last update.
+
+        The result is validated (:meth:`Prediction.validate`): an error names the predictor
+        (name and ``module:Class``) and the field.
+        """
         horizon = check_horizon(horizon)
         if len(self._ids) == 0:
             return Prediction.empty(horizon, self.n_samples)
         hists = [self.history(k) for k in self._ids.tolist()]
-        return self._predict(self._ids, hists, int(horizon)).validate()
+        pred = self._predict(self._ids, hists, int(horizon))
+        where = describe_predictor(type(self))
+        if not isinstance(pred, Prediction):
+            raise PredictorError(f"{where}: _predict returned {type(pred).__name__}, "
+                                 "not a Prediction")
+        pred.validate(where, horizon)
+        if not np.array_equal(pred.ids, self._ids):
+            raise PredictorError(f"{where}: Prediction.ids {pred.ids.tolist()[:8]} are not "
+                                 f"the pedestrians of the last update {self._ids.tolist()[:8]}")
+        return pred
 
     def predict_offline(
         self, histories: Sequence[np.ndarray], horizon: int, rng: np.random.Generator
@@ -271,6 +319,16 @@ class Predictor(ABC):
 
 
 # --- registry ---------------------------------------------------------------------------
+#
+# A name resolves, in this order, to: a class registered in this process
+# (:func:`register_predictor`), a built-in, one of the env's forecast sources ("none",
+# "oracle": entries without a class), a plug-in of an installed distribution (entry-point
+# group :data:`ENTRY_POINT_GROUP`), or a ``package.module:Class`` reference. Every form but
+# the first resolves the same way in a fresh process (a spawn worker, a Ray task), which is
+# why the benchmark sends those forms to its workers (:func:`portable_name`).
+
+#: the packaging entry-point group of predictor plug-ins (``name = "package.module:Class"``)
+ENTRY_POINT_GROUP = "crowdnav_mif.predictors"
 
 _BUILTIN: dict[str, str] = {
     "cv": "crowdnav_mif.predictors.linear:ConstantVelocity",
@@ -290,33 +348,149 @@ _PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+@dataclass(frozen=True)
+class PredictorEntry:
+    """What a predictor name stands for.
+
+    Attributes:
+        name: the name as given.
+        target: ``"package.module:Class"`` of its class; None for the env's sources.
+        origin: ``"builtin"``, ``"env"`` (a forecast source of the env without a class),
+            ``"entry point"``, ``"reference"`` (a ``module:Class`` name) or ``"registered"``
+            (by :func:`register_predictor` in this process only).
+        forecasts: whether the observation carries forecasts (False for ``none``: the
+            pedestrians are held at their current positions).
+        ground_truth: whether the forecasts are the replay's true future (``oracle``).
+        distribution: the installed distribution providing an entry point (else None).
+    """
+
+    name: str
+    target: str | None
+    origin: str
+    forecasts: bool = True
+    ground_truth: bool = False
+    distribution: str | None = None
+
+    @property
+    def portable(self) -> bool:
+        """Whether a fresh process (spawn worker, Ray task) resolves the name the same way."""
+        return self.origin != "registered"
+
+    @property
+    def has_class(self) -> bool:
+        """Whether a :class:`Predictor` class stands behind the name."""
+        return self.target is not None
+
+
+#: the env's forecast sources that are not predictor classes (envs.episode)
+ENV_SOURCES: dict[str, PredictorEntry] = {
+    "none": PredictorEntry("none", None, "env", forecasts=False),
+    "oracle": PredictorEntry("oracle", None, "env", ground_truth=True),
+}
+
+
 def register_predictor(name: str) -> Callable[[type[Predictor]], type[Predictor]]:
-    """Class decorator: make a predictor available to :func:`make_predictor` by ``name``."""
+    """Class decorator: make a predictor available to :func:`make_predictor` by ``name``.
+
+    The name holds in this process only. For the CLI, spawn workers and Ray tasks, publish
+    the class through the entry-point group :data:`ENTRY_POINT_GROUP` or name it as
+    ``package.module:Class`` (docs/agents.md, "Plugging in a predictor").
+    """
 
     def deco(cls: type[Predictor]) -> type[Predictor]:
         if not (isinstance(cls, type) and issubclass(cls, Predictor)):
             raise TypeError(f"{cls!r} is not a Predictor subclass")
+        if name in ENV_SOURCES or ":" in name:
+            raise ValueError(f"'{name}' cannot name a predictor (reserved or a reference)")
         _REGISTRY[name] = cls
         return cls
 
     return deco
 
 
+def _entry_points() -> dict[str, list[Any]]:
+    """Entry points of :data:`ENTRY_POINT_GROUP` by name (installed distributions)."""
+    from importlib.metadata import entry_points
+
+    out: dict[str, list[Any]] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if all(e.value != ep.value for e in out.get(ep.name, [])):  # one dist found twice
+            out.setdefault(ep.name, []).append(ep)
+    return out
+
+
 def available_predictors() -> list[str]:
-    """Names accepted by :func:`make_predictor`."""
-    return sorted(set(_BUILTIN) | set(_REGISTRY))
+    """Names accepted by :func:`make_predictor` (``module:Class`` references besides)."""
+    return sorted(set(_BUILTIN) | set(_REGISTRY) | set(_entry_points()))
+
+
+def env_predictor_names() -> list[str]:
+    """Names the env's ``observation.predictor`` accepts (``module:Class`` besides)."""
+    return ["none", *available_predictors(), "oracle"]
+
+
+def predictor_entry(name: str) -> PredictorEntry:
+    """What ``name`` stands for (imports nothing but an entry point's metadata).
+
+    Raises:
+        KeyError: an unknown name (the message lists the known ones), or an entry-point
+            name that two distributions provide.
+    """
+    if name in _REGISTRY:
+        cls = _REGISTRY[name]
+        builtin = _BUILTIN.get(name) == _target(cls)
+        return PredictorEntry(name, _target(cls), "builtin" if builtin else "registered")
+    if name in _BUILTIN:
+        return PredictorEntry(name, _BUILTIN[name], "builtin")
+    if name in ENV_SOURCES:
+        return ENV_SOURCES[name]
+    eps = _entry_points().get(name, [])
+    if len(eps) > 1:
+        raise KeyError(f"predictor '{name}' is provided by several entry points of group "
+                       f"{ENTRY_POINT_GROUP}: {', '.join(e.value for e in eps)}")
+    if eps:
+        dist = getattr(eps[0], "dist", None)
+        return PredictorEntry(name, eps[0].value, "entry point",
+                              distribution=dist.metadata["Name"] if dist else None)
+    if ":" in name:
+        return PredictorEntry(name, name, "reference")
+    raise KeyError(f"unknown predictor '{name}' (known: {', '.join(env_predictor_names())}; "
+                   f"or a package.module:Class, or an entry point of group {ENTRY_POINT_GROUP})")
+
+
+def _import_target(name: str, target: str) -> type[Predictor]:
+    """The class of a ``module:Class`` target, checked to be a :class:`Predictor`."""
+    module, sep, qual = target.partition(":")
+    if not (sep and module and qual):
+        raise KeyError(f"predictor '{name}': '{target}' is not package.module:Class")
+    try:
+        obj: Any = importlib.import_module(module)
+    except ImportError as exc:
+        raise KeyError(f"predictor '{name}': cannot import module '{module}': {exc}") from None
+    for part in qual.split("."):
+        if not hasattr(obj, part):
+            raise KeyError(f"predictor '{name}': module '{module}' has no '{qual}'")
+        obj = getattr(obj, part)
+    if not (isinstance(obj, type) and issubclass(obj, Predictor)):
+        raise KeyError(f"predictor '{name}': {target} is not a Predictor subclass")
+    return obj
 
 
 def predictor_class(name: str) -> type[Predictor]:
-    """The class registered under ``name`` (built-ins are imported on first use)."""
+    """The class behind ``name`` (imported on first use; see :func:`predictor_entry`).
+
+    Raises:
+        KeyError: unknown or unimportable name, or an env source without a class ("none",
+            "oracle").
+    """
+    entry = predictor_entry(name)
+    if entry.target is None:
+        raise KeyError(f"'{name}' is a forecast source of the env, not a predictor class")
     if name in _REGISTRY:
         return _REGISTRY[name]
-    if name not in _BUILTIN:
-        avail = ", ".join(available_predictors())
-        raise KeyError(f"unknown predictor '{name}' (available: {avail})")
-    module, cls_name = _BUILTIN[name].split(":")
-    cls = getattr(importlib.import_module(module), cls_name)
-    _REGISTRY.setdefault(name, cls)
+    cls = _import_target(name, entry.target)
+    if entry.origin == "builtin":
+        _REGISTRY.setdefault(name, cls)
     return cls
 
 
@@ -326,6 +500,54 @@ def predictor_defaults(name: str) -> dict[str, Any]:
 
 
 def make_predictor(name: str, **config: Any) -> Predictor:
-    """Build the predictor registered as ``name`` with config overrides."""
+    """Build the predictor ``name`` stands for, with config overrides."""
     cls = predictor_class(name)
     return cls(**{**_PRESETS.get(name, {}), **config})
+
+
+def portable_name(name: str) -> str:
+    """A name that resolves to the same class in a fresh process (spawn worker, Ray task).
+
+    Built-in, env, entry-point and ``module:Class`` names are returned as they are; a name
+    registered only in this process becomes its class's ``module:Class`` when that module
+    is importable.
+
+    Raises:
+        PredictorError: a class registered here from ``__main__`` or from inside a function,
+            which no other process can import (the message says what to do instead).
+    """
+    entry = predictor_entry(name)
+    if entry.portable:
+        return name
+    cls = _REGISTRY[name]
+    if cls.__module__ == "__main__" or "<locals>" in cls.__qualname__:
+        raise PredictorError(
+            f"predictor '{name}' ({_target(cls)}) is registered in this process only, and "
+            "worker processes cannot import it: move the class into an importable module and "
+            f"name it as module:Class, or publish it in the entry-point group "
+            f"{ENTRY_POINT_GROUP}, or run with one worker")
+    return _target(cls)
+
+
+# --- plug-in identity (crowdnav_mif.predictors.identity) ------------------------------
+
+
+def predictor_cache_key(predictor: Predictor) -> dict[str, Any]:
+    """The cache key of a predictor instance: its :meth:`~Predictor.cache_key` and identity.
+
+    What forecast caches must hash: a plug-in that overrides ``cache_key`` without calling
+    ``super()`` still carries its identity.
+    """
+    key = dict(predictor.cache_key())
+    ident = predictor_identity(type(predictor))
+    if ident is not None:
+        key["identity"] = ident
+    return key
+
+
+def name_identity(name: str) -> dict[str, Any] | None:
+    """:func:`predictor_identity` of the class behind a name (None: built-in or env source)."""
+    entry = predictor_entry(name)
+    if entry.origin in ("builtin", "env"):
+        return None
+    return predictor_identity(predictor_class(name))

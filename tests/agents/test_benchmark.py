@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 
 import pytest
@@ -17,6 +16,7 @@ from agents.benchmark import (
     write_outputs,
 )
 from agents.config import load_agent_config
+from agents.paired import read_table
 from agents.train import train
 from crowdnav_mif.cli import main
 
@@ -66,8 +66,8 @@ def test_grid_in_a_process_pool_writes_tables_and_plots(tiny_models, standin_pat
     paths = write_outputs(results, tmp_path)
     md = paths["markdown"].read_text()
     assert "success % [95% CI]" in md and "same episodes (seeds, starts, goals): yes" in md
-    with paths["episodes_csv"].open() as fh:
-        assert len(list(csv.DictReader(fh))) == 8
+    assert paths["episodes_csv"].name == "episodes.csv.gz"
+    assert len(read_table(paths["episodes_csv"])) == 8
     assert paths["rates_plot"].stat().st_size > 1000
     assert paths["trajectories_plot"].stat().st_size > 1000
 

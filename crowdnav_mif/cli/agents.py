@@ -94,7 +94,8 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "benchmark", help="policies x observation modules x seeds x densities",
         description="Evaluate saved PPO models and non-learned baselines on the same held-out "
-        "episodes; writes results.md/.csv/.json, cells.csv, episodes.csv and plots. With "
+        "episodes; writes results.md/.csv/.json (with every row paired against --reference), "
+        "cells.csv, episodes.csv.gz, why.csv.gz (collisions and near misses) and plots. With "
         "--train: the training grid (train every setup x density x seed, judge convergence, "
         "benchmark, ship the best seed; as scripts/run_benchmark.py).",
     )

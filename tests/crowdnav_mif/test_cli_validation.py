@@ -11,8 +11,15 @@ CASES = [
      "crowdnav-mif benchmark: error: --baselines: unknown name 'nosuch' "
      "(known: random, stay, straight, orca, mpc)"),
     (["benchmark", "--planners", "cvv"],
-     "crowdnav-mif benchmark: error: --planners: unknown name 'cvv' (known: none, cv, ilm, "
-     "ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle)"),
+     "crowdnav-mif benchmark: error: --planners: unknown predictor 'cvv' (known: none, cv, ilm, "
+     "ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle; or a package.module:Class, or an "
+     "entry point of group crowdnav_mif.predictors)"),
+    (["benchmark", "--planners", "no_such_module_x:P"],
+     "crowdnav-mif benchmark: error: --planners: predictor 'no_such_module_x:P': cannot import "
+     "module 'no_such_module_x': No module named 'no_such_module_x'"),
+    (["benchmark", "--models", "--reference", "mpc + lstm"],
+     "crowdnav-mif benchmark: error: --reference 'mpc + lstm': no such row (rows: stay, "
+     "straight, orca)"),
     (["benchmark", "--episodes", "0"],
      "crowdnav-mif benchmark: error: --episodes must be >= 1, got 0"),
     (["benchmark", "--densities", "1", "0"],
@@ -33,8 +40,9 @@ CASES = [
     (["evaluate", "straight", "--episodes", "0"],
      "crowdnav-mif evaluate: error: --episodes must be >= 1, got 0"),
     (["evaluate", "mpc", "--predictor", "nosuch"],
-     "crowdnav-mif evaluate: error: --predictor: unknown name 'nosuch' (known: none, cv, ilm, "
-     "ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle)"),
+     "crowdnav-mif evaluate: error: --predictor: unknown predictor 'nosuch' (known: none, cv, "
+     "ilm, ilstm, lm, lstm, mif-ilm, mif-wlstm, wlstm, oracle; or a package.module:Class, or "
+     "an entry point of group crowdnav_mif.predictors)"),
     (["demo", "--episodes", "0"],
      "crowdnav-mif demo: error: --episodes must be >= 1, got 0"),
     (["render-episode", "--every", "0"],

@@ -45,6 +45,14 @@ class BadWeights(Held):
 '''
 
 
+@pytest.fixture(autouse=True)
+def _own_registry(monkeypatch):
+    """Names registered by a test are gone after it (other tests list the known names)."""
+    from crowdnav_mif.predictors import base
+
+    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
+
+
 @pytest.fixture()
 def plugin_pkg(tmp_path, monkeypatch):
     """An importable package ``tmp_plugin_pkg`` outside this project (its source editable)."""

@@ -272,6 +272,14 @@ def eval_cells(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, 
                     for m in models]
 
 
+def grid_reference(results: list[dict[str, Any]]) -> str:
+    """The reference row of a training grid's paired table: ``PPO + none`` when trained."""
+    from agents.paired import REFERENCE
+
+    labels = {r["cell"]["label"] for r in results}
+    return "PPO + none" if "PPO + none" in labels else REFERENCE
+
+
 def run_training_grid(opts: GridOptions, engine: Engine | None = None, progress: bool = True,
                       say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """All four phases; writes ``<out>/summary.json`` and returns it.
@@ -308,7 +316,8 @@ def run_training_grid(opts: GridOptions, engine: Engine | None = None, progress:
     results = run_grid(eval_cells(cfgs, opts), opts.parallel, progress=progress,
                        cache=out / "cells", engine=engine)
     summary["eval_wall_s"] = time.perf_counter() - t0
-    summary["files"] = {k: str(v) for k, v in write_outputs(results, out).items()}
+    summary["files"] = {k: str(v) for k, v in write_outputs(
+        results, out, grid_reference(results)).items()}
     summary["rows"] = pooled_rows(results)
     summary["shipped"] = ship(cfgs, opts) if opts.ship else []
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")

@@ -88,3 +88,22 @@ def test_write_csv_and_markdown_table(tmp_path):
     assert path.read_text().splitlines() == ["a,b", "1,", "2,0.5"]
     assert write_csv(tmp_path / "e.csv", []).read_text() == ""
     assert markdown_table([{"x": 1.23456}]) == "| x |\n|---|\n| 1.235 |"
+
+
+def test_sweep_preset_and_its_narrowing():
+    from agents.benchmark import SWEEP
+    from crowdnav_mif.cli import build_parser
+    from crowdnav_mif.cli.agents import _apply_sweep
+
+    args = build_parser().parse_args(["benchmark", "--sweep"])
+    _apply_sweep(args)
+    assert args.densities == [1, 3, 6, 10]
+    assert args.episodes_by_density == {1: 500, 3: 500, 6: 1000, 10: 1000}
+    assert args.planners == SWEEP["planners"] == ["none", "cv", "lm", "lstm", "mif-ilm",
+                                                  "mif-wlstm", "oracle"]
+    assert (args.baselines, args.chunk, args.all_densities, args.out) == (
+        ["stay", "straight", "orca"], 50, True, "results/benchmark/sweep")
+    args = build_parser().parse_args(["benchmark", "--sweep", "--densities", "10",
+                                      "--episodes", "50", "--planners", "cv", "--out", "x"])
+    _apply_sweep(args)
+    assert (args.episodes_by_density, args.planners, args.out) == ({10: 50}, ["cv"], "x")

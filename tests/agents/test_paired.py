@@ -127,3 +127,20 @@ def test_compare_cli_reads_csv_and_gz_and_names_bad_input(tmp_path, capsys):
     assert "--density 9: not in" in capsys.readouterr().err
     assert main(["compare", str(gz), "--reference", "ref", "--why"]) == 1
     assert "no why table at" in capsys.readouterr().err
+
+
+def test_compare_why_tabulates_the_events_beside_the_episodes(tmp_path, capsys):
+    gz = _episodes(tmp_path, True)
+    ev = {"density": 3, "train_seed": "", "kind": "collision", "ped": 4, "at_fault": True,
+          "behaviour": "turning", "err_1s": 0.5, "err_2s": 1.5, "err_4s": math.nan}
+    write_table(tmp_path / "why.csv.gz", [
+        {"policy": "A", "seed": 1, **ev}, {"policy": "A", "seed": 2, **ev, "err_1s": 0.3},
+        {"policy": "B", "seed": 1, **ev, "kind": "near miss", "behaviour": "straight"},
+        {"policy": "A", "seed": 1, **ev, "density": 6}])
+    assert main(["compare", str(gz), "--reference", "ref", "--why", "--json"]) == 0
+    why = json.loads(capsys.readouterr().out)["why"]
+    assert [(r["policy"], r["density"], r["behaviour"], r["collisions"], r["near misses"])
+            for r in why] == [("A", "x3", "turning", 2, 0), ("B", "x3", "straight", 0, 1),
+                              ("A", "x6", "turning", 1, 0)]  # no reference needed for these
+    assert why[0]["err 1 s [m]"] == pytest.approx(0.4) and why[0]["err 4 s [m]"] == "n/a"
+    assert why[0]["per 100 episodes"] == pytest.approx(10.0)  # 2 events in 20 episodes

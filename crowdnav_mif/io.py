@@ -94,10 +94,12 @@ def markdown_table(rows: list[dict[str, Any]], floatfmt: str = ".3f") -> str:
 def write_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -> Path:
     """Write dicts as a CSV file (columns: every key, in order of first appearance).
 
-    Written atomically (temp file + ``os.replace``); no rows give an empty file. Returns
-    the path.
+    Written atomically (temp file + ``os.replace``); no rows give an empty file. A path
+    ending in ``.gz`` is written gzip-compressed, reproducibly (no name or time in the gzip
+    header), as the per-episode records under ``results/`` are stored. Returns the path.
     """
     import csv
+    import gzip
     import io
 
     keys: list[str] = []
@@ -108,6 +110,26 @@ def write_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -
         w = csv.DictWriter(buf, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    with atomic_write(path, "w") as fh:
-        fh.write(buf.getvalue())
+    data = buf.getvalue().encode("utf-8")
+    if str(path).endswith(".gz"):
+        data = gzip.compress(data, compresslevel=9, mtime=0)
+    with atomic_write(path, "wb") as fh:
+        fh.write(data)
     return Path(path)
+
+
+def open_text(path: str | os.PathLike[str]) -> IO[str]:
+    """Open a text file for reading, gzip-decompressed when its name ends in ``.gz``."""
+    import gzip
+
+    if str(path).endswith(".gz"):
+        return gzip.open(path, "rt", encoding="utf-8", newline="")
+    return open(path, encoding="utf-8", newline="")
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """The rows of a CSV file (``.csv`` or ``.csv.gz``) as dicts of strings."""
+    import csv
+
+    with open_text(path) as fh:
+        return list(csv.DictReader(fh))

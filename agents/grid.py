@@ -1,6 +1,6 @@
 """The training grid: train every setup x density x seed, judge, benchmark, ship the best seed.
 
-Behind ``crowdnav-mif benchmark --train`` and ``scripts/run_benchmark.py``. Phases (each
+Behind ``crowdnav-mif benchmark --train``. Phases (each
 resumable: training resumes from checkpoints, finished runs and cells are reused):
 
 1. train every (setup, density, seed) with :func:`agents.train.train`, one task each on an

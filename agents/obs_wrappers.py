@@ -63,7 +63,7 @@ class HeldForecast(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     Each present pedestrian's first trajectory is its current relative position at every
     horizon point, with probability 1; the other trajectories are padding (probability 0,
     as the env pads them). The counterfactual of the forecast-swap ablation
-    (``scripts/forecast_swap.py``): a policy whose success does not drop when its forecast is
+    (``crowdnav-mif forecast-swap``): a policy whose success does not drop when its forecast is
     held does not use what the forecast says about motion. Applied innermost, on the env's
     full forecast, so the agent-side reductions (:class:`ForecastSubset`,
     :class:`ForecastFeatures`) and the residual planner see the held forecast.

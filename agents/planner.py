@@ -34,7 +34,7 @@ Candidates: stop, and ``n_headings`` headings (the first toward the goal) x ``sp
 (fractions of v_max), plus the previous velocity. Everything is one vectorised numpy
 evaluation of (candidates x trajectories x plan times) distances: at 10 pedestrians x 3
 trajectories x 40 plan times (4 s) x 98 candidates that is about 118k distances, within the
-2 ms budget per decision (``scripts/bench_planner.py``). A torch sampler such as
+2 ms budget per decision (``scripts/bench/bench_planner.py``). A torch sampler such as
 ``pytorch-mppi`` would buy nothing here: its iterative importance sampling over action
 sequences needs tens of samples x iterations per decision plus torch's per-call overhead
 (tens of microseconds per op on CPU), and the forecast is a fixed set of trajectories, not a

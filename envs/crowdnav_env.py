@@ -68,7 +68,8 @@ class Scene:
     time: float
 
 
-#: the env's synthetic crowd, calibrated to the 13 real days (scripts/calibrate_synthetic.py):
+#: the env's synthetic crowd, calibrated to the 13 real days
+#: (scripts/experiments/calibrate_synthetic.py):
 #: arrivals 0.07/s (the library default 0.6/s gives ~6 present, the real days ~0.8) and
 #: preferred speeds N(1.45, 0.4) in [0.5, 2.1] m/s (real per-track medians 0.78-1.78 m/s)
 SYNTHETIC_CROWD: dict[str, Any] = {"arrival_rate": 0.07, "speed_mean": 1.45, "speed_std": 0.4,
@@ -347,6 +348,16 @@ class CrowdNavForumEnv(gym.Env):
         return time.perf_counter() - t0
 
     # --- planner access -------------------------------------------------------------------
+
+    @property
+    def episode(self) -> EpisodeCrowd | None:
+        """The current episode's replayed crowd; None before the first reset.
+
+        Its recorded positions ``pos`` (T, n, 2) [m], ``vel``, ``present`` (T, n) and
+        ``start_rel`` [steps] let diagnostics score forecasts against the recording. Read
+        it, never change it: the env steps through it.
+        """
+        return self._episode
 
     def scene(self) -> Scene:
         """The current state for non-learned planners (see :class:`Scene`)."""

@@ -21,7 +21,7 @@ features:
   kwargs: {hidden: 64, heads: 4}
 seed: 0
 # 16 envs x 128 steps per rollout, 5 epochs of minibatches of 512: the layout that trains
-# fastest on 2 cores (scripts/bench_train.py, docs/agents.md "Training throughput")
+# fastest on 2 cores (scripts/bench/bench_train.py, docs/agents.md "Training throughput")
 # The learning rate decays linearly to 0 over the run (total_timesteps): with a constant
 # rate the held-out curves of the first 1M-step runs swung 5-10 points and the last
 # checkpoints scored below the best ones (docs/agents.md)

@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "render",  # render-episode
     "agents",  # train / evaluate / benchmark
     "cache",  # cache build / info / clear
+    "runs",  # runs-status / forecast-swap / ship-weights
 )
 
 

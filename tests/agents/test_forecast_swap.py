@@ -1,4 +1,4 @@
-"""The forecast-swap ablation: the held forecast and the script's cells (synthetic crowd)."""
+"""The forecast-swap ablation: the held forecast and the command's cells (synthetic crowd)."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def tiny_cv_model(tmp_path_factory):
 
 
 def test_swapped_setup_sets_the_source(tiny_cv_model) -> None:
-    from scripts.forecast_swap import swapped_setup
+    from agents.forecast_swap import swapped_setup
 
     own = swapped_setup(tiny_cv_model, "own", 1).make_env()
     assert own.unwrapped.config["observation"]["predictor"] == "cv"
@@ -88,13 +88,13 @@ def test_swapped_setup_sets_the_source(tiny_cv_model) -> None:
     assert "HeldForecast" in chain
 
 
-def test_script_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_path, capsys):
+def test_command_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_path, capsys):
     from agents.evaluate import evaluate_model
-    from scripts.forecast_swap import main
+    from crowdnav_mif.cli import main
 
     out = tmp_path / "swap"
-    args = [str(tiny_cv_model), "--sources", "held", "oracle", "--density", "1",
-            "--episodes", "3", "--out", str(out)]
+    args = ["forecast-swap", str(tiny_cv_model), "--sources", "held", "oracle", "--density",
+            "1", "--episodes", "3", "--out", str(out)]
     assert main(args) == 0
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -115,10 +115,10 @@ def test_script_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_path
     assert "3 cells reused, 0 to run" in capsys.readouterr().err
 
 
-def test_script_refuses_a_policy_without_forecast(tmp_path) -> None:
+def test_swap_refuses_a_policy_without_forecast(tmp_path) -> None:
     from agents.config import load_agent_config
+    from agents.forecast_swap import swapped_setup
     from agents.train import train
-    from scripts.forecast_swap import swapped_setup
 
     cfg = load_agent_config("ppo_none", overrides={
         "env": {"density": 1},

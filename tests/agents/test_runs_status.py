@@ -1,15 +1,14 @@
-"""scripts/runs_status.py: the state of a folder of training runs, read from their files."""
+"""crowdnav-mif runs-status: the state of a folder of training runs, read from their files."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 from standin_env import STANDIN, for_standin
 
 from agents.config import load_agent_config
 from agents.train import train
-from scripts import runs_status
+from crowdnav_mif.cli import main
 
 
 def _cfg(steps: int, seed: int = 0):
@@ -34,17 +33,17 @@ def test_status_rows_say_steps_budget_finished_and_the_curve(tmp_path, capsys):
     import json
 
     (tmp_path / "ppo_none-d1-s1" / "config.json").write_text(json.dumps(cfg2, default=str))
-    assert runs_status.main([str(tmp_path)]) == 0
+    assert main(["runs-status", str(tmp_path)]) == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [r["run"] for r in rows] == ["ppo_none-d1-s0", "ppo_none-d1-s1"]
     assert [(r["steps"], r["budget"], r["finished"]) for r in rows] == [
         (128, 128, True), (128, 256, False)]
     assert all(r["evals"] == 2 and r["best_at"] in (64, 128) for r in rows)
-    assert runs_status.main([str(tmp_path), "--markdown"]) == 0
+    assert main(["runs-status", str(tmp_path), "--markdown"]) == 0
     table = capsys.readouterr().out
     assert "| ppo_none-d1-s1 | 128 / 256 | no |" in table
     # what a later machine needs: the finished run's final model, the other's newest checkpoint
-    assert runs_status.main([str(tmp_path), "--files"]) == 0
+    assert main(["runs-status", str(tmp_path), "--files"]) == 0
     files = {str(p.relative_to(tmp_path)) for p in map(Path, capsys.readouterr().out.split())}
     assert {"ppo_none-d1-s0/final.zip", "ppo_none-d1-s0/best/best_model.zip",
             "ppo_none-d1-s0/config.json", "ppo_none-d1-s0/eval/evaluations.npz",
@@ -54,10 +53,10 @@ def test_status_rows_say_steps_budget_finished_and_the_curve(tmp_path, capsys):
 
 
 def test_a_broken_config_is_named_and_an_empty_folder_says_so(tmp_path, capsys):
-    assert runs_status.main([str(tmp_path)]) == 1
+    assert main(["runs-status", str(tmp_path)]) == 1
     assert "no run directories" in capsys.readouterr().err
     run = tmp_path / "ppo_none-d1-s0"
     run.mkdir()
     (run / "config.json").write_text("{not json")
-    with pytest.raises(ValueError, match=r"ppo_none-d1-s0/config.json"):
-        runs_status.main([str(tmp_path)])
+    assert main(["runs-status", str(tmp_path)]) == 1
+    assert "ppo_none-d1-s0/config.json" in capsys.readouterr().err

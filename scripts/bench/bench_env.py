@@ -2,8 +2,8 @@
 
 Usage::
 
-    nice .venv/bin/python scripts/bench_env.py                  # the table of docs/env.md
-    nice .venv/bin/python scripts/bench_env.py --json --steps 5000 --rss-steps 0
+    nice .venv/bin/python scripts/bench/bench_env.py                  # the table of docs/env.md
+    nice .venv/bin/python scripts/bench/bench_env.py --json --steps 5000 --rss-steps 0
 
 Each setting runs ``gym.make("CrowdNavForum-v0", config=...)`` (real data when a data
 directory is configured, else the synthetic crowd) under uniform random actions; the
@@ -23,7 +23,6 @@ import time
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 import crowdnav_mif  # noqa: F401  (registers the env ids)
 
@@ -53,18 +52,24 @@ def warm_caches(env: gym.Env) -> float:
 
 
 def run_steps(env: gym.Env, n: int, seed: int = 0) -> dict[str, float]:
-    """Step ``n`` times under random actions; steps/s including resets."""
-    actions = np.random.default_rng(seed).uniform(-1, 1, (n, 2)).astype(np.float32)
-    env.reset(seed=seed)
-    episodes = 0
+    """Whole episodes under random actions until ``n`` steps; steps/s including resets.
+
+    The episodes are ``agents.rollout.run_episode`` on seeds ``seed + 1, seed + 2, ...``
+    after one untimed warm-up episode on ``seed`` (the first reset's one-off work); the
+    last episode is finished, so slightly more than ``n`` steps are timed.
+    """
+    from agents.baselines import RandomPolicy
+    from agents.rollout import run_episode
+
+    policy = RandomPolicy(seed)
+    run_episode(env, policy, seed)
+    steps = episodes = 0
     t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            episodes += 1
-            env.reset()
+    while steps < n:
+        episodes += 1
+        steps += run_episode(env, policy, seed + episodes).steps
     dt = time.perf_counter() - t0
-    return {"steps": n, "seconds": dt, "steps_per_s": n / dt, "episodes": episodes}
+    return {"steps": steps, "seconds": dt, "steps_per_s": steps / dt, "episodes": episodes}
 
 
 def register_wlstm_stand_in() -> bool:
@@ -136,7 +141,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         out["rss"] = {"setting": args.rss_setting, "steps": args.rss_steps,
                       "rss_start_mib": round(start, 1), "rss_mid_mib": round(mid, 1),
                       "rss_end_mib": round(rss_mib(), 1),
-                      "steps_per_s": round(args.rss_steps / seconds, 1),
+                      "steps_per_s": round((r1["steps"] + r2["steps"]) / seconds, 1),
                       "episodes": r1["episodes"] + r2["episodes"]}
     return out
 

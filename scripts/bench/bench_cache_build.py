@@ -2,7 +2,7 @@ r"""MIF-WLSTM forecast-cache build speed: early forecast and distinct slots, CPU
 
 Usage::
 
-    nice -n 10 python scripts/bench_cache_build.py --day 06Sep --tracks 20 --repeats 2 \
+    nice -n 10 python scripts/bench/bench_cache_build.py --day 06Sep --tracks 20 --repeats 2 \
         --out results/mif/bench/cache_build_06Sep
 
 Builds (in memory, nothing written to the cache directory) the batched day cache of the first
@@ -123,7 +123,7 @@ def main() -> None:
         rows.append(row)
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                          text=True).stdout.strip()
-    head = (f"`python scripts/bench_cache_build.py --day {args.day} --tracks {args.tracks} "
+    head = (f"`python scripts/bench/bench_cache_build.py --day {args.day} --tracks {args.tracks} "
             f"--repeats {args.repeats}`; git {rev}; {platform.node()}; one torch thread; "
             f"load average during the cells {min(r['load1'] for r in rows):.1f}-"
             f"{max(r['load1'] for r in rows):.1f}\n\n")

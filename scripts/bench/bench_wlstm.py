@@ -8,7 +8,7 @@ between the two paths. "fast" clears the forward-prefix cache before each call; 
 repeats the call, so the history's forward state is cached (as when the MIF extends a
 history by a few points between calls).
 
-    nice -n 10 .venv/bin/python scripts/bench_wlstm.py --threads 1 2
+    nice -n 10 .venv/bin/python scripts/bench/bench_wlstm.py --threads 1 2
 """
 
 from __future__ import annotations

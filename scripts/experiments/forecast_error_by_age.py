@@ -1,6 +1,6 @@
 """Forecast error of the env's forecast observation against the replay's truth, by age.
 
-    .venv/bin/python -m scripts.forecast_error_by_age --predictors cv lstm mif-ilm \
+    .venv/bin/python -m scripts.experiments.forecast_error_by_age --predictors cv lstm mif-ilm \
         --episodes 30 --density 1 [--json]
 
 The planner sees exactly these forecasts (``CrowdNavForumEnv.forecaster``). Replayed
@@ -25,28 +25,38 @@ AGE_BINS = (0.0, 1.0, 2.0, 4.0, 8.0, np.inf)  # [s]
 HORIZONS = (1.0, 2.0, 4.0)  # [s]
 
 
+class _ScoringStay:
+    """The ``stay`` robot that scores the env's forecasts before each of its actions."""
+
+    name = "stay"
+
+    def __init__(self, cols: list[int], acc: dict[int, list[np.ndarray]]) -> None:
+        self.cols, self.acc = cols, acc
+
+    def reset(self, env: Any) -> None:
+        """Stateless."""
+
+    def act(self, obs: Any, env: Any) -> np.ndarray:
+        """Score the current forecasts, then the zero action."""
+        _score(env.unwrapped, self.cols, self.acc)
+        return np.zeros(2, np.float32)
+
+
 def errors(predictor: str, episodes: int, density: int) -> dict[str, Any]:
     """Per age bin: mean top-1 and expected errors [m] at :data:`HORIZONS`, and counts."""
-    import gymnasium as gym
     import torch
 
-    import crowdnav_mif  # noqa: F401  (registers the env ids)
+    from agents.rollout import make_env, run_episodes
 
     torch.set_num_threads(1)
-    env = gym.make("CrowdNavForum-v0", config={
+    env = make_env("CrowdNavForum-v0", {
         "split": "test", "density": density,
         "observation": {"predictor": predictor, "forecast_mode": "online"}})
     u = env.unwrapped
     times = (u.spec_f.sub + 1) * u.dt
     cols = [int(np.argmin(np.abs(times - h))) for h in HORIZONS]
     acc: dict[int, list[np.ndarray]] = defaultdict(list)
-    for seed in range(episodes):
-        env.reset(seed=seed)
-        done = False
-        while not done:
-            _score(u, cols, acc)
-            _, _, term, trunc, _ = env.step(np.zeros(2, np.float32))
-            done = term or trunc
+    run_episodes(env, _ScoringStay(cols, acc), range(episodes))
     env.close()
     out = {}
     for b, rows in sorted(acc.items()):
@@ -60,7 +70,7 @@ def errors(predictor: str, episodes: int, density: int) -> dict[str, Any]:
 
 def _score(u: Any, cols: list[int], acc: dict[int, list[np.ndarray]]) -> None:
     """Errors of the current forecasts of every present pedestrian, into ``acc`` by age."""
-    ep, t = u._episode, u.t
+    ep, t = u.episode, u.t
     ids = np.flatnonzero(ep.present[t])
     if len(ids) == 0:
         return

@@ -1,7 +1,7 @@
 """The same benchmark grid on both engines: wall times and whether the records are identical.
 
     export CROWDNAV_MIF_DATA=/work/shared/data/edinburgh
-    nice -n 10 .venv/bin/python scripts/bench_engines.py --out /tmp/engines
+    nice -n 10 .venv/bin/python scripts/bench/bench_engines.py --out /tmp/engines
 
 Runs ``crowdnav-mif cache build`` (cv forecasts of the test split) and then
 ``crowdnav-mif benchmark`` (PPO none/cv shipped policies and the mpc planner on none/cv
@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 GRID = ["--models", str(REPO / "agents/policies/ppo_none-d3.zip"),
         str(REPO / "agents/policies/ppo_cv-d3.zip"), "--baselines", "--planners", "none", "cv",
         "--densities", "3", "--trajectories", "0"]

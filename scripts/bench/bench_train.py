@@ -1,6 +1,6 @@
 """PPO training throughput: env steps/s of `agents.train.train`, split into rollout and update.
 
-    nice -n 5 .venv/bin/python scripts/bench_train.py --config ppo_none --density 3 \
+    nice -n 5 .venv/bin/python scripts/bench/bench_train.py --config ppo_none --density 3 \
         --steps 16384 --layout subproc:2:512 dummy:16:128 --set features.type=attention
 
 Each layout is ``VEC:N_ENVS:N_STEPS`` (vec env kind, envs, rollout length per env); every

@@ -2,12 +2,12 @@
 
 Usage::
 
-    nice -n 10 .venv/bin/python scripts/bench_reactive.py speed --days 06Sep
-    nice -n 10 .venv/bin/python scripts/bench_reactive.py yield --episodes 100 --density 3
+    nice -n 10 .venv/bin/python scripts/bench/bench_reactive.py speed --days 06Sep
+    nice -n 10 .venv/bin/python scripts/bench/bench_reactive.py yield --episodes 100 --density 3
 
 ``speed`` steps one env per setting ``pedestrians:predictor:density[:forecast_mode]`` under
 uniform random actions or the straight-to-goal robot (resets included; forecast caches built
-before timing, as in ``scripts/bench_env.py``). ``yield`` runs the straight-to-goal and the
+before timing, as in ``scripts/bench/bench_env.py``). ``yield`` runs the straight-to-goal and the
 stay (zero action) robot on the same held-out episodes (seeds 0..N-1, test split) in both
 modes and reports success / collision rates and, in reactive mode, the share of episodes in
 which some pedestrian left its recorded path and the mean of the episode's largest
@@ -39,20 +39,23 @@ def make(pedestrians: str, predictor: str, density: int, mode: str, days: list[s
 
 
 def run_steps(env: gym.Env, n: int, seed: int = 0, policy: Any = None) -> dict[str, float]:
-    """Step ``n`` times under random actions (or ``policy``); steps/s including resets."""
-    actions = np.random.default_rng(seed).uniform(-1, 1, (n, 2)).astype(np.float32)
-    obs, _ = env.reset(seed=seed)
-    episodes = 0
+    """Whole episodes under random actions (or ``policy``) until ``n`` steps; steps/s.
+
+    ``agents.rollout.run_episode`` on seeds ``seed + 1, seed + 2, ...`` after one untimed
+    warm-up episode on ``seed``; resets are timed, and the last episode is finished.
+    """
+    from agents.baselines import RandomPolicy
+    from agents.rollout import run_episode
+
+    policy = policy or RandomPolicy(seed)
+    run_episode(env, policy, seed)
+    steps = episodes = 0
     t0 = time.perf_counter()
-    for a in actions:
-        if policy is not None:
-            a = policy.act(obs, env)
-        obs, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            episodes += 1
-            env.reset()
+    while steps < n:
+        episodes += 1
+        steps += run_episode(env, policy, seed + episodes).steps
     dt = time.perf_counter() - t0
-    return {"steps_per_s": n / dt, "episodes": episodes}
+    return {"steps_per_s": steps / dt, "steps": steps, "episodes": episodes}
 
 
 def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -79,35 +82,33 @@ def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
         rows.append({"pedestrians": peds, "predictor": predictor, "density": f"x{density}",
                      "forecasts": kind, "policy": args.policy,
                      "steps_per_s": round(r["steps_per_s"], 1),
-                     "steps": n, "episodes": r["episodes"], "cache_build_s": round(build, 1)})
+                     "steps": r["steps"], "episodes": r["episodes"],
+                     "cache_build_s": round(build, 1)})
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
         env.close()
     return rows
 
 
 def _episode(env: gym.Env, policy: Any, seed: int) -> dict[str, Any]:
-    obs, _ = env.reset(seed=seed)
-    while True:
-        a = np.zeros(2, np.float32) if policy is None else policy.act(obs, env)
-        obs, _, term, trunc, info = env.step(a)
-        if term or trunc:
-            break
+    from agents.rollout import run_episode
+
+    rec = run_episode(env, policy, seed)
     u = env.unwrapped
     dev = u.reactive.max_deviation if u.reactive is not None else np.zeros(1)
-    return {"success": info["success"], "collision": info["collision"],
+    return {"success": rec.success, "collision": rec.collision,
             "max_dev": float(dev.max(initial=0.0)), "n_dev": int((dev > 0).sum())}
 
 
 def yields(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Success, collision and deviation statistics per (mode, policy)."""
-    from agents.baselines import StraightToGoal
+    from agents.baselines import Stay, StraightToGoal
 
     days = args.days.split(",") if args.days else None
     rows = []
     for peds in ("replay", "reactive") if args.with_replay else ("reactive",):
         env = make(peds, "none", args.density, "auto", days, split="test",
                    reactive=args.reactive)
-        for name, policy in (("straight", StraightToGoal()), ("stay", None)):
+        for name, policy in (("straight", StraightToGoal()), ("stay", Stay())):
             t0 = time.perf_counter()
             eps = [_episode(env, policy, s) for s in range(args.episodes)]
             dev = np.array([e["max_dev"] for e in eps])

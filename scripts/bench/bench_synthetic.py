@@ -2,7 +2,7 @@
 
 Usage::
 
-    nice -n 10 .venv/bin/python scripts/bench_synthetic.py [--runs 5] [--json]
+    nice -n 10 .venv/bin/python scripts/bench/bench_synthetic.py [--runs 5] [--json]
 
 Prints the per-run wall times (the first one includes loading pysocialforce and its numba
 helpers), their median, and the day's summary figures (crowd_stats).

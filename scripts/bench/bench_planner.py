@@ -1,6 +1,6 @@
 """Time one MPC planner decision (agents/planner.py) on a synthetic crowd.
 
-    .venv/bin/python scripts/bench_planner.py --peds 10 --top-n 3 --decisions 2000 [--json]
+    .venv/bin/python scripts/bench/bench_planner.py --peds 10 --top-n 3 --decisions 2000 [--json]
 
 The observation is the forum env's layout with K = ``--peds`` pedestrian slots, all present
 within 4 m of the robot, each with ``--top-n`` forecast trajectories at the default 8

@@ -1,12 +1,8 @@
 """Forecast-swap ablation: does a trained policy read what its forecast says?
 
-    .venv/bin/python -m scripts.forecast_swap \
-        results/training/ppo_mif_wlstm-d3-s*/best/best_model.zip \
-        --sources own held cv mif-wlstm oracle --density 3 --episodes 500 \
-        --out results/ablation/forecast_swap [--workers 2]
-
-Every saved forecast policy is evaluated on the same held-out (test-split) episodes with the
-forecast in its observation coming from another source than the one it was trained with:
+Behind ``crowdnav-mif forecast-swap``. Every saved forecast policy is evaluated on the same
+held-out (test-split) episodes with the forecast in its observation coming from another
+source than the one it was trained with:
 
 - ``own``: its training predictor (the benchmark's row);
 - ``held``: every pedestrian held at its current position (``agents.obs_wrappers.
@@ -19,21 +15,18 @@ forecast's content, and no better predictor can help it; if it rises with ``orac
 learner does use forecasts and their accuracy limits it. Each row is paired with the
 policy's ``own`` row on the same episodes (McNemar's exact test on the discordant pairs).
 
-Each finished cell (policy x source) is a CSV under ``OUT/cells``, reused when the script runs
-again (interrupted work resumes); the tables are ``OUT/results.md`` and ``OUT/results.csv``.
+Each finished cell (policy x source) is a CSV under ``OUT/cells``, reused when the command
+runs again (interrupted work resumes); the tables are ``OUT/results.md`` and
+``OUT/results.csv``.
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
 import math
-import sys
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-from scripts.paired_outcomes import mcnemar_p
 
 #: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
 SOURCE_CONFIG: dict[str, dict[str, Any]] = {
@@ -97,9 +90,14 @@ def evaluate_cell(model: str, source: str, density: int, episodes: int, seed_sta
     return path
 
 
+def _evaluate_job(job: tuple[str, str, int, int, int, str]) -> str:
+    return evaluate_cell(*job)
+
+
 def _read(path: Path) -> dict[int, dict[str, str]]:
-    with open(path, newline="", encoding="utf-8") as fh:
-        return {int(r["seed"]): r for r in csv.DictReader(fh)}
+    from crowdnav_mif.io import read_csv
+
+    return {int(r["seed"]): r for r in read_csv(path)}
 
 
 def _pct(k: int, n: int) -> str:
@@ -108,29 +106,40 @@ def _pct(k: int, n: int) -> str:
     return wilson_interval(k, n).fmt(percent=True)
 
 
+def _mcnemar_p(only: int, only_own: int) -> float:
+    """McNemar's exact two-sided p-value from the discordant pair counts (1.0 without any)."""
+    from scipy import stats as sps
+
+    return float(sps.binomtest(only, only + only_own).pvalue) if only + only_own else 1.0
+
+
+def _row(tag: str, source: str, eps: dict[int, dict[str, str]],
+         own: dict[int, dict[str, str]]) -> dict[str, Any]:
+    n = len(eps)
+    won = {s: r["success"] == "True" for s, r in eps.items()}
+    common = sorted(set(eps) & set(own))
+    only = sum(won[s] and own[s]["success"] != "True" for s in common)
+    only_own = sum(not won[s] and own[s]["success"] == "True" for s in common)
+    p = _mcnemar_p(only, only_own)
+    count = {k: sum(r[k] == "True" for r in eps.values())
+             for k in ("success", "collision", "at_fault", "timeout")}
+    return {
+        "policy": tag, "forecast in obs": source, "episodes": n,
+        "success % [95% CI]": _pct(count["success"], n),
+        "at-fault %": f"{100 * count['at_fault'] / n:.1f}",
+        "collision %": f"{100 * count['collision'] / n:.1f}",
+        "timeout %": f"{100 * count['timeout'] / n:.1f}",
+        "only this / only own": "-" if source == "own" else f"{only} / {only_own}",
+        "McNemar p": "-" if source == "own" else (f"{p:.3f}" if p >= 0.001 else "< 0.001"),
+    }
+
+
 def summarize(cells: dict[tuple[str, str], Path], sources: list[str]) -> list[dict[str, Any]]:
     """One row per (policy, source), paired with the policy's ``own`` row."""
     rows = []
     for (tag, source), path in cells.items():
-        eps = _read(path)
         own = _read(cells[(tag, "own")]) if (tag, "own") in cells else {}
-        n = len(eps)
-        won = {s: r["success"] == "True" for s, r in eps.items()}
-        common = sorted(set(eps) & set(own))
-        only = sum(won[s] and own[s]["success"] != "True" for s in common)
-        only_own = sum(not won[s] and own[s]["success"] == "True" for s in common)
-        p = mcnemar_p(only, only_own)
-        count = {k: sum(r[k] == "True" for r in eps.values())
-                 for k in ("success", "collision", "at_fault", "timeout")}
-        rows.append({
-            "policy": tag, "forecast in obs": source, "episodes": n,
-            "success % [95% CI]": _pct(count["success"], n),
-            "at-fault %": f"{100 * count['at_fault'] / n:.1f}",
-            "collision %": f"{100 * count['collision'] / n:.1f}",
-            "timeout %": f"{100 * count['timeout'] / n:.1f}",
-            "only this / only own": "-" if source == "own" else f"{only} / {only_own}",
-            "McNemar p": "-" if source == "own" else (f"{p:.3f}" if p >= 0.001 else "< 0.001"),
-        })
+        rows.append(_row(tag, source, _read(path), own))
     order = {s: i for i, s in enumerate(sources)}
     rows.sort(key=lambda r: (r["policy"], order.get(r["forecast in obs"], math.inf)))
     return rows
@@ -151,55 +160,61 @@ def pivot(rows: list[dict[str, Any]], sources: list[str]) -> list[dict[str, Any]
     return [{"policy": p, **{s: v.get(s, "") for s in sources}} for p, v in out.items()]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("models", nargs="+", type=Path, help="saved forecast policies (.zip)")
-    ap.add_argument("--sources", nargs="+", default=["own", "held", "cv", "mif-wlstm", "oracle"],
-                    help="own, held, or predictor names (default: %(default)s)")
-    ap.add_argument("--density", type=int, default=3)
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--seed-start", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--out", type=Path, default=Path("results/ablation/forecast_swap"))
-    args = ap.parse_args(argv)
-    from crowdnav_mif.io import markdown_table, write_csv
+@dataclass
+class SwapResult:
+    """What :func:`run_swap` did: the rows, the Markdown text, cells reused and run."""
 
-    missing = [str(m) for m in args.models if not m.is_file()]
+    rows: list[dict[str, Any]]
+    text: str
+    reused: int
+    ran: int
+
+
+def run_swap(models: Sequence[Path], sources: Sequence[str], out: Path, density: int = 3,
+             episodes: int = 500, seed_start: int = 0, workers: int = 1,
+             say: Callable[[str], None] | None = None) -> SwapResult:
+    """Evaluate every policy with every forecast source; write ``OUT/results.{md,csv}``.
+
+    ``own`` is always evaluated (added first when missing): every row is paired with it.
+    Finished cells under ``OUT/cells`` are reused.
+
+    Raises:
+        FileNotFoundError: a model file does not exist.
+        ValueError: a policy has no forecast in its observation.
+    """
+    from crowdnav_mif.io import atomic_write, markdown_table, write_csv
+
+    missing = [str(m) for m in models if not Path(m).is_file()]
     if missing:
-        ap.error(f"no such model file: {missing[0]}")
-    if "own" not in args.sources:
-        args.sources = ["own", *args.sources]
-    cells = {(run_tag(m), s): cell_path(args.out, m, s, args.density, args.episodes,
-                                        args.seed_start)
-             for m in args.models for s in args.sources}
-    todo = [(str(m), s) for m in args.models for s in args.sources
-            if not cells[(run_tag(m), s)].is_file()]
-    print(f"{len(cells) - len(todo)} cells reused, {len(todo)} to run", file=sys.stderr)
-    jobs = [(m, s, args.density, args.episodes, args.seed_start,
-             str(cells[(run_tag(Path(m)), s)])) for m, s in todo]
-    if args.workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
-            for done in pool.map(evaluate_cell, *zip(*jobs, strict=True)):
-                print(f"finished {done}", file=sys.stderr)
-    else:
-        for job in jobs:
-            print(f"finished {evaluate_cell(*job)}", file=sys.stderr)
-    rows = summarize(cells, args.sources)
-    write_csv(args.out / "results.csv", rows)
-    text = (f"Forecast swap at x{args.density}, {args.episodes} held-out episodes per cell "
-            f"(seeds {args.seed_start}..{args.seed_start + args.episodes - 1}); "
+        raise FileNotFoundError(f"no such model file: {missing[0]}")
+    sources = list(sources) if "own" in sources else ["own", *sources]
+    cells = {(run_tag(m), s): cell_path(out, m, s, density, episodes, seed_start)
+             for m in models for s in sources}
+    jobs = [(str(m), s, density, episodes, seed_start, str(cells[(run_tag(m), s)]))
+            for m in models for s in sources if not cells[(run_tag(m), s)].is_file()]
+    say = say or (lambda line: None)
+    say(f"{len(cells) - len(jobs)} cells reused, {len(jobs)} to run")
+    _run_jobs(jobs, workers, say)
+    rows = summarize(cells, sources)
+    write_csv(out / "results.csv", rows)
+    text = (f"Forecast swap at x{density}, {episodes} held-out episodes per cell "
+            f"(seeds {seed_start}..{seed_start + episodes - 1}); "
             f"paired with each policy's own forecast.\n\n{markdown_table(rows)}\n\n"
             f"Success % by the forecast in the observation (* differs from the policy's own "
             f"forecast, McNemar p < 0.05):\n\n"
-            f"{markdown_table(pivot(rows, args.sources))}\n")
-    from crowdnav_mif.io import atomic_write
-
-    with atomic_write(args.out / "results.md", "w") as fh:
+            f"{markdown_table(pivot(rows, sources))}\n")
+    with atomic_write(out / "results.md", "w") as fh:
         fh.write(text)
-    print(text)
-    return 0
+    return SwapResult(rows, text, len(cells) - len(jobs), len(jobs))
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def _run_jobs(jobs: list[tuple[str, str, int, int, int, str]], workers: int,
+              say: Callable[[str], None]) -> None:
+    if workers > 1 and len(jobs) > 1:
+        from crowdnav_mif.pool import map_unordered
+
+        for _, done in map_unordered(_evaluate_job, jobs, workers):
+            say(f"finished {done}")
+    else:
+        for job in jobs:
+            say(f"finished {_evaluate_job(job)}")

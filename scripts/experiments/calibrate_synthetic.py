@@ -3,7 +3,7 @@
 Usage::
 
     CROWDNAV_MIF_DATA=/path/to/edinburgh PYTHONPATH=. nice -n 10 .venv/bin/python
-        scripts/calibrate_synthetic.py [--seeds 3] [--duration 1800] [--json]
+        scripts/experiments/calibrate_synthetic.py [--seeds 3] [--duration 1800] [--json]
 
 For the real days (all found) and for the synthetic crowd with the library's defaults and
 with the env's calibrated config (``envs.crowdnav_env`` default ``synthetic.config``):

@@ -3,7 +3,7 @@
 Writes ``intention_change.md`` / ``.json`` (switch share, mean time to switch) and
 ``intention_change.png`` (one track: path and belief over time, like the paper's figure).
 
-    nice -n 10 .venv/bin/python scripts/intention_change.py --out eval_out
+    nice -n 10 .venv/bin/python scripts/experiments/intention_change.py --out eval_out
 """
 
 from __future__ import annotations

@@ -16,7 +16,8 @@ On the windows of the filtering evaluation (cuts at 22, 32, ... observed points,
 and the ratio of the heuristic time-to-go to the true remaining steps. Validation split by
 default (a diagnostic, not a test-split figure).
 
-    CROWDNAV_MIF_DATA=... python scripts/diag_given_intention.py --tracks 400 --out diag_out
+    CROWDNAV_MIF_DATA=... python scripts/experiments/diag_given_intention.py --tracks 400 \
+        --out diag_out
 """
 
 from __future__ import annotations

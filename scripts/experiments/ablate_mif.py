@@ -6,7 +6,7 @@ tracks of ``--split`` (tau 10, IMM, NTI 1 unless overridden; forecasts from all 
 scored on the top-1 subset), and one line per variant gives mean AOE / FOE at 2 s, 5 s and
 to the end of the track and IEA top-1 (last window, all windows) and top-3 (last window).
 
-    CROWDNAV_MIF_DATA=... python scripts/ablate_mif.py --tracks 150 --variants
+    CROWDNAV_MIF_DATA=... python scripts/experiments/ablate_mif.py --tracks 150 --variants
         '{"lstm": {"base": "lstm"}, "tuned": {}, "paper": {"algorithm": "paper"}}'
 """
 

@@ -93,6 +93,15 @@ def _register_ship_weights(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--names", nargs="+", default=None, metavar="NAME",
                    help="models to ship: wlstm_0, wlstm_25, wlstm_50, wlstm_75, lstm, ilstm "
                    "(default: every one found under RUNS)")
+    p.add_argument("--days", default=None,
+                   help="comma-separated day labels (default: all); as in training")
+    p.add_argument("--synthetic", action="store_true",
+                   help="validate on the synthetic day, as `train-* --synthetic`")
+    p.add_argument("--max-tracks", type=int, default=None,
+                   help="the train-track cap the models were trained with, which also "
+                   "caps the validation split (default: none)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="the synthetic day's seed, as in training (default 0)")
     add_data_flag(p)
     add_json_flag(p)
     p.set_defaults(func=_ship_weights)
@@ -144,7 +153,9 @@ def _ship_weights(args: argparse.Namespace) -> int:
 
     names = list(SHIPPED) if args.names is None else args.names
     check_names("--names", names, SHIPPED)
-    rows = ship_all(args.runs, args.dest, names, args.data)
+    check_number("--max-tracks", args.max_tracks, 1)
+    rows = ship_all(args.runs, args.dest, names, args.data, args.days, args.synthetic,
+                    args.max_tracks, args.seed)
     if args.json:
         emit_json(rows)
     else:

@@ -1,4 +1,4 @@
-"""The data layer: Edinburgh Forum tracks -> clean trajectories in metres (issue 2).
+"""The data layer: Edinburgh Forum tracks -> clean trajectories in metres.
 
 Public API::
 

@@ -1,4 +1,4 @@
-"""Raw day files -> cleaned, labelled :class:`~crowdnav_mif.data.types.Dataset` (issue 2).
+"""Raw day files -> cleaned, labelled :class:`~crowdnav_mif.data.types.Dataset`.
 
 Per day: parse (:mod:`.edinburgh`) -> pixels to metres and repeated frames merged
 (:mod:`.transform`) -> resampled on the day's global ``dt`` grid (gaps up to

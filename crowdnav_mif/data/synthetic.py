@@ -1,4 +1,4 @@
-"""Synthetic Edinburgh-Forum crowd: the embedded default dataset (issue 2; paper §IV, §IV-E).
+"""Synthetic Edinburgh-Forum crowd: the embedded default dataset (paper §IV, §IV-E).
 
 People arrive as a Poisson process. Each enters inside one of the 34 goal regions of
 :mod:`crowdnav_mif.forum` and walks to a target point inside another region, at a preferred

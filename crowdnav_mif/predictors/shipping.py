@@ -56,9 +56,14 @@ def ship(name: str, runs: Path, dest: Path, split: Any, cfg: tr.TrainConfig) -> 
     return {"name": name, "from": path.name, "epoch": card["shipped_epoch"], **metrics}
 
 
-def ship_all(runs: Path, dest: Path, names: Sequence[str], data: str | None = None
-             ) -> list[dict[str, Any]]:
+def ship_all(runs: Path, dest: Path, names: Sequence[str], data: str | None = None,
+             days: Sequence[str] | None = None, synthetic: bool = False,
+             max_tracks: int | None = None, seed: int = 0) -> list[dict[str, Any]]:
     """Ship every model of ``names`` that has a ``best.pt`` under ``runs``; refresh the cards.
+
+    The validation split is :func:`crowdnav_mif.predictors.training.load_split` of ``data``,
+    ``days``, ``synthetic``, ``max_tracks`` and ``seed``: give the options the models were
+    trained with.
 
     Returns:
         One row per shipped model: name, the checkpoint it came from, its epoch and the
@@ -74,7 +79,7 @@ def ship_all(runs: Path, dest: Path, names: Sequence[str], data: str | None = No
         raise FileNotFoundError(f"no trained predictor under {runs}: no {runs}/NAME/best.pt "
                                 f"for NAME in {', '.join(names)}")
     torch.set_num_threads(1)
-    split, _ = tr.load_split(data)
+    split, _ = tr.load_split(data, days, synthetic, max_tracks, seed)
     cfg = tr.TrainConfig(progress=False, tensorboard=False)
     rows = [ship(n, runs, dest, split, cfg) for n in found]
     write_model_cards(dest)

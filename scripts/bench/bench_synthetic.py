@@ -1,4 +1,4 @@
-"""Time the synthetic forum crowd: a 10-minute day of 300 people (issue 2 asks < 10 s).
+"""Time the synthetic forum crowd: a 10-minute day of 300 people (target < 10 s).
 
 Usage::
 

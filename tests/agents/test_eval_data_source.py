@@ -1,4 +1,4 @@
-"""A real-data policy is never silently evaluated on the synthetic crowd (issue 15, item 4)."""
+"""A real-data policy is never silently evaluated on the synthetic crowd."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fuzz test of policy loading: a hundred seeded corrupted policy zips (issue 15)."""
+"""Fuzz test of policy loading: a hundred seeded corrupted policy zips."""
 
 from __future__ import annotations
 

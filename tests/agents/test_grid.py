@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import runpy
-import sys
 from pathlib import Path
 
 import pytest
@@ -32,7 +30,7 @@ def test_setups_name_shipped_configs():
         GridOptions(eval_densities=[3, 0]).check()
 
 
-def test_train_grid_on_ray_then_resumed_by_the_script(ray_session, standin_path, tmp_path,
+def test_train_grid_on_ray_then_resumed_locally(ray_session, standin_path, tmp_path,
                                                       monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # relative run and output paths: the driver's, on workers too
     assert main(["benchmark", "--train", *TINY, "--engine", "ray", "--json"]) == 0
@@ -44,11 +42,8 @@ def test_train_grid_on_ray_then_resumed_by_the_script(ray_session, standin_path,
     assert (tmp_path / "ship" / "ppo_none-d2.zip").is_file()
     cells = sorted(p.name for p in (tmp_path / "out" / "cells").glob("*.json"))
     assert len(cells) == 3
-    argv = [str(REPO / "scripts" / "run_benchmark.py"), *TINY, "--parallel", "1"]
-    monkeypatch.setattr(sys, "argv", argv)
-    with pytest.raises(SystemExit) as stop:  # the thin wrapper: same flags, same keys
-        runpy.run_path(argv[0], run_name="__main__")
-    assert stop.value.code == 0
+    # the local engine on the same folders: the same keys
+    assert main(["benchmark", "--train", *TINY, "--workers", "1"]) == 0
     out = capsys.readouterr().out
     assert "finished earlier: ppo_none-d2-s0 (64 steps)" in out  # not trained again
     assert sorted(p.name for p in (tmp_path / "out" / "cells").glob("*.json")) == cells

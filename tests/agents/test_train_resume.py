@@ -1,4 +1,4 @@
-"""Training that survives Ctrl-C, SIGTERM and half-written files (issue 15, items 10-11)."""
+"""Training that survives Ctrl-C, SIGTERM and half-written files."""
 
 from __future__ import annotations
 

@@ -205,7 +205,7 @@ def test_real_files_parse_strictly(data_dir: Path) -> None:
             assert t.frames[0] == 95 and t.frames[-1] == 164
 
 
-# --- issue 15: out-of-range values, byte-order mark, non-regular files ----------------------
+# --- out-of-range values, byte-order mark, non-regular files -------------------------------
 
 OUT_OF_RANGE = [
     ("negative frame", " TRACK.R2=[[1 2 -3];[4 5 -2]];\n",

@@ -1,4 +1,4 @@
-"""Fuzz test of the track-file parser: a few hundred seeded corrupted files (issue 15).
+"""Fuzz test of the track-file parser: a few hundred seeded corrupted files.
 
 Every outcome must be a ``file:line`` error, a counted lenient skip, or acceptance of a file
 whose values are all in the documented domain; never a traceback, a hang or nonsense kept.

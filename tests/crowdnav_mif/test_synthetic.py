@@ -1,4 +1,4 @@
-"""The synthetic forum crowd: contract, determinism and statistics (issue 2)."""
+"""The synthetic forum crowd: contract, determinism and statistics."""
 
 from __future__ import annotations
 

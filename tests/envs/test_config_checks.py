@@ -1,4 +1,4 @@
-"""Nothing silent in the env config (issue 15): values, asked-for data, overlaid windows."""
+"""Nothing silent in the env config: values, asked-for data, overlaid windows."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ CACHE_ENV = "CROWDNAV_MIF_CACHE"
 HOW_TO_GET_DATA = (
     "Get the Edinburgh Informatics Forum tracks with "
     "`crowdnav-mif data download --days 24Aug,25Aug` (or copy tracks.DDMon.txt files there), "
-    f"then pass --data DIR or set {DATA_ENV}=DIR."
+    f"then set {DATA_ENV}=DIR (a command with a --data flag also takes --data DIR)."
 )
 
 

@@ -1,4 +1,4 @@
-"""The README's Python snippets run verbatim, in order, in one namespace."""
+"""The README's Python snippets run verbatim, each on its own (its imports included)."""
 
 from __future__ import annotations
 
@@ -22,9 +22,8 @@ def test_readme_snippets_run_verbatim(monkeypatch: pytest.MonkeyPatch) -> None:
     # the synthetic crowd: the snippets must work for a user without the data, too
     monkeypatch.delenv("CROWDNAV_MIF_DATA", raising=False)
     monkeypatch.setenv("XDG_DATA_HOME", "/nonexistent-crowdnav-mif-test")
-    ns: dict = {}
     for i, code in enumerate(_snippets()):
         try:
-            exec(compile(code, f"README.md snippet {i + 1}", "exec"), ns)
+            exec(compile(code, f"README.md snippet {i + 1}", "exec"), {})
         except Exception as exc:  # pragma: no cover - the message is the point
             pytest.fail(f"README.md snippet {i + 1} failed: {type(exc).__name__}: {exc}")

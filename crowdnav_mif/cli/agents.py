@@ -13,6 +13,7 @@ from typing import Any
 
 from crowdnav_mif.cli.common import (
     CLIError,
+    ModeHelp,
     add_engine_flags,
     add_json_flag,
     check_names,
@@ -40,7 +41,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
         description="Train PPO (MultiInputPolicy) on the forum env. CONFIG is a YAML file or "
         f"a shipped config name ({shipped}).",
     )
-    p.add_argument("config", metavar="CONFIG")
+    p.add_argument("config", metavar="CONFIG",
+                   help=f"a YAML agent config file, or a shipped config name ({shipped})")
     p.add_argument("--set", dest="assign", action="append", default=[], metavar="KEY=VALUE",
                    help="dotted override, e.g. --set env.density=3 (repeatable)")
     p.add_argument("--seed", type=int, default=None, help="training seed")
@@ -60,12 +62,15 @@ def _register_evaluate(sub: argparse._SubParsersAction) -> None:
         "evaluate", help="evaluate a saved PPO model or a baseline on held-out episodes",
         description="Evaluate MODEL.zip on fixed episode seeds with the env config it carries "
         "(split 'test': held-out pedestrians), or a baseline by name (stay, straight, orca, "
-        "mpc; mpc reads the forecasts of --predictor), printing rates with 95%% Wilson CIs.",
+        "mpc; mpc reads the forecasts of --predictor), printing rates with 95% Wilson CIs. A "
+        "model saved by crowdnav-mif train (or benchmark --train) is needed: it carries its "
+        "env config and observation options, which a zip of rl_zoo3 or plain SB3 does not.",
     )
     p.add_argument("model", metavar="MODEL", help="MODEL.zip or a baseline name")
     p.add_argument("--predictor", default="none",
                    help="forecasts the mpc planner reads (none, cv, oracle, mif-wlstm, ...)")
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--episodes", type=int, default=100,
+                   help="held-out episodes, seeds --seed-start onwards (default 100)")
     p.add_argument("--seed-start", type=int, default=0, help="first episode seed")
     p.add_argument("--density", type=int, default=None, help="override the density")
     p.add_argument("--csv", default=None, metavar="PATH", help="write per-episode records")
@@ -79,13 +84,20 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
         description="Evaluate saved PPO models and non-learned baselines on the same held-out "
         "episodes; writes results.md/.csv/.json, cells.csv, episodes.csv and plots. With "
         "--train: the training grid (train every setup x density x seed, judge convergence, "
-        "benchmark, ship the best seed; as scripts/run_benchmark.py).",
+        "benchmark, ship the best seed; `benchmark --train --help` lists its flags).",
+        add_help=False,
     )
+    p.add_argument("-h", "--help", action=ModeHelp, modes={"train": (_TRAIN_HELP, _EVAL_ONLY)},
+                   help="show this help message and exit (after --train: the training "
+                   "grid's)")
     p.add_argument("--models", nargs="*", default=None, metavar="PATH",
                    help="model zips, or folders searched for *.zip: of a training run folder only "
                    "its best/best_model.zip (else final.zip), never checkpoints/ (default: "
                    "shipped policies)")
-    p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"])
+    p.add_argument("--baselines", nargs="*", default=["stay", "straight", "orca"],
+                   metavar="BASELINE",
+                   help="non-learned policies, one row each: stay, straight, orca, random "
+                   "(default: stay straight orca; the flag alone: none; mpc rows: --planners)")
     p.add_argument("--planners", nargs="*", default=[], metavar="PREDICTOR",
                    help="one mpc row per predictor whose forecasts it reads (none, cv, oracle, "
                    "lstm, mif-ilm, mif-wlstm, ...)")
@@ -105,7 +117,8 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
                    help="densities (default 1 3; with --train: training densities, default 3)")
     p.add_argument("--episodes", type=int, default=None,
                    help="episodes per cell (default 100; with --train 500)")
-    p.add_argument("--seed-start", type=int, default=0)
+    p.add_argument("--seed-start", type=int, default=0,
+                   help="first episode seed of every cell (default 0)")
     p.add_argument("--workers", type=int, default=None,
                    help="processes, or CPUs of the local Ray (default: cores)")
     p.add_argument("--trajectories", type=int, default=1, help="episodes to plot per cell")
@@ -124,6 +137,16 @@ def _register_benchmark(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_benchmark)
 
 
+#: ``benchmark --train --help``: what the training grid does
+_TRAIN_HELP = (
+    "The training grid (agents.grid): train every setup x density x seed (--setups, "
+    "--densities, --seeds; each run as `crowdnav-mif train` would), judge convergence on "
+    "the held-out curves, benchmark each run's best model (--final: its final one) beside "
+    "the baselines on the same held-out episodes (--eval-densities, --episodes), and copy "
+    "the best seed of each setup to --ship. Every phase resumes: finished runs and cells are "
+    "reused. Defaults with --train: --densities 3, --episodes 500, --out results/benchmark, "
+    "--workers: the cores."
+)
 #: flags of the training grid only: dest -> default
 _TRAIN_ONLY = {"setups": None, "seeds": [0], "steps": None, "envs": None, "assign": [],
                "runs": "runs/benchmark", "ship": "agents/policies", "eval_densities": None,
@@ -246,7 +269,9 @@ def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], 
         cell = baseline_cell(args.model, density, args.episodes, seed_start=args.seed_start)
     from crowdnav_mif.io import git_revision
 
-    return run_cell(cell)["records"], {"git_revision": git_revision(), "seed": None}
+    records = run_cell(cell)["records"]
+    crowd = records[0].get("data_source") if records else None
+    return records, {"git_revision": git_revision(), "seed": None, "eval_data_source": crowd}
 
 
 def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:

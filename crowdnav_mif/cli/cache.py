@@ -34,11 +34,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     acts = p.add_subparsers(dest="action", metavar="ACTION")
     _register_build(acts)
-    info = acts.add_parser("info", help="list the caches (predictor, day, split, size)")
+    info = acts.add_parser(
+        "info", help="list the caches (predictor, day, split, size)",
+        description="One row per forecast cache under $CROWDNAV_MIF_CACHE/forecasts: "
+        "predictor, key, day, split, tracks, rows, size, build time and status; --verify "
+        "also hashes every file and checks it against the SHA-256 digests and shapes in its "
+        "metadata.",
+    )
     info.add_argument("--verify", action="store_true", help="hash and check every cache")
     add_json_flag(info)
     info.set_defaults(func=_info)
-    clear = acts.add_parser("clear", help="remove caches (all, or by predictor and day)")
+    clear = acts.add_parser(
+        "clear", help="remove caches (all, or by predictor and day)",
+        description="Remove forecast caches: all of them, or only those of --predictor "
+        "and/or --days. The next env reset on such a day builds its cache again.",
+    )
     clear.add_argument("--predictor", default=None, help="only this predictor's caches")
     clear.add_argument("--days", nargs="+", default=None, metavar="DAY", help="only these days")
     add_json_flag(clear)

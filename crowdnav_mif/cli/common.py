@@ -99,3 +99,31 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return str(obj)
+
+
+class ModeHelp(argparse.Action):
+    """``-h/--help`` that, after a mode flag (``benchmark --train --help``), shows that mode.
+
+    ``modes`` maps a store-true flag's dest to (description of the mode, dests of the flags
+    that do not apply in it); without such a flag before ``--help`` the whole help prints.
+    """
+
+    def __init__(self, option_strings: list[str], modes: dict[str, tuple[str, Iterable[str]]],
+                 dest: str = argparse.SUPPRESS, default: Any = argparse.SUPPRESS,
+                 help: str | None = None) -> None:  # noqa: A002  (argparse's keyword)
+        super().__init__(option_strings, dest, default=default, nargs=0, help=help)
+        self.modes = modes
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        """Print the help of the mode given before ``--help`` (else all of it) and exit."""
+        for flag, (description, hidden) in self.modes.items():
+            if getattr(namespace, flag, False):
+                hide = set(hidden)
+                for action in parser._actions:
+                    if action.dest in hide:
+                        action.help = argparse.SUPPRESS
+                parser.description = description
+                break
+        parser.print_help()
+        parser.exit()

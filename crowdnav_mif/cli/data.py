@@ -28,7 +28,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="data_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda args: _usage(p))
 
-    info = sub.add_parser("info", help="per-day table: raw, kept, dropped by reason, %% in region")
+    info = sub.add_parser(
+        "info", help="per-day table: raw, kept, dropped by reason, %% in region",
+        description="Load every day of the data directory (or --days, or the synthetic day) "
+        "through the pipeline and print one row per day: trajectories read, kept, dropped "
+        "by each cleaning rule, the share of end points inside a goal region and the "
+        "labelled count, with a total row.",
+    )
     _add_source_flags(info)
     add_json_flag(info)
     info.add_argument(
@@ -39,7 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("--no-cache", action="store_true", help="ignore the processed-data cache")
     info.set_defaults(func=cmd_info)
 
-    plot = sub.add_parser("plot", help="PNG of tracks and the 34 goal regions")
+    plot = sub.add_parser(
+        "plot", help="PNG of tracks and the 34 goal regions",
+        description="Draw a seeded sample of the cleaned tracks (--max-tracks of them as "
+        "lines, every end point as a dot) over the forum floor and its 34 goal regions, "
+        "into one PNG.",
+    )
     _add_source_flags(plot)
     plot.add_argument("--out", required=True, metavar="FILE.png", help="output PNG")
     plot.add_argument(
@@ -51,7 +62,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plot.add_argument("--dpi", type=int, default=120, help="resolution [dots per inch]")
     plot.set_defaults(func=cmd_plot)
 
-    dl = sub.add_parser("download", help="download day zips from the dataset's page")
+    dl = sub.add_parser(
+        "download", help="download day zips from the dataset's page",
+        description="Download the zips of the given days from the dataset's page (or "
+        "--url-template) and unpack their tracks.DDMon.txt files into the data directory; "
+        "days already there are skipped unless --force.",
+    )
     add_data_flag(dl)
     add_json_flag(dl)
     dl.add_argument(

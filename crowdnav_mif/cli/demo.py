@@ -1,13 +1,14 @@
-"""``crowdnav-mif demo``: the quickstart's main job on the embedded default.
+"""crowdnav-mif demo: the quickstart's main job on the embedded default.
 
 1. The forum crowd: the real Edinburgh days when a data directory is configured
-   (``--data`` / ``$CROWDNAV_MIF_DATA``), else the seeded synthetic forum crowd; prints the
-   data summary table and writes ``trajectories.png``.
+   (--data / $CROWDNAV_MIF_DATA), else the seeded synthetic forum crowd; prints the
+   data summary table and writes trajectories.png.
 2. A small comparison of the shipped PPO policies (each at the density it was trained for;
-   skipped without the real data they were trained on), the baselines and the ``mpc``
+   skipped without the real data they were trained on), the baselines and the mpc
    planner with CV forecasts on the same held-out episodes (no training).
-3. A GIF of one of those episodes, chosen by the rule it prints: ``mpc + cv`` on the first
-   episode seed on which it reaches the goal.
+3. A GIF of one of those episodes, chosen by the rule it prints: the first row present of
+   PPO + mif-wlstm, PPO residual + mif-wlstm, mpc + cv (so mpc + cv without the real
+   data), on the first episode seed on which it reaches the goal.
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "eval-predictors",
         help="evaluate CV/LM/LSTM/ILM/WLSTM and MIF-ILM/MIF-WLSTM on the test split",
         description="Paper Tables I-III, long-horizon table and figures (markdown, CSV, PNG, "
-        "results.json) on the labelled tracks of the test split (random split, seed 0).",
+        "results.json) on the labelled tracks of the test split of the project split (the "
+        "environment's: every 5th 120 s block of a day is test; val is 10 % of the rest).",
     )
     p.add_argument("--out", default="eval_out", help="output directory (default: eval_out)")
     p.add_argument("--split", default="test", choices=("test", "val"),

@@ -1,9 +1,9 @@
-"""``crowdnav-mif render-episode``: one environment episode as a GIF or MP4.
+"""crowdnav-mif render-episode: one environment episode as a GIF or MP4.
 
-Policies: a baseline of ``agents.baselines`` (``random``, ``stay``, ``straight``, ``orca``,
-``mpc``), or a saved SB3 model ``.zip``, run in the env it was trained for (split "test":
-held-out pedestrians) with its observation options (``agents.rollout.load_policy``).
-For a model, ``--config`` / ``--density`` / ``--data`` override its env.
+Policies: a baseline of agents.baselines (random, stay, straight, orca, mpc), or a saved
+SB3 model .zip, run in the env it was trained for (split "test": held-out pedestrians)
+with its observation options (agents.rollout.load_policy).
+For a model, --config / --density / --data override its env.
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """Where each training run of a folder stands: steps, budget, held-out curve, best checkpoint.
 
 Behind ``crowdnav-mif runs-status``. One row per run directory
-(``<name>-d<density>-s<seed>``, any folder holding a ``config.json``): the newest
-checkpoint's steps and the run's budget (``config.json``), whether it finished
-(``final.zip``), the held-out (train-split) success rate of every evaluation, and the step
-of the best held-out mean return (the checkpoint the benchmark uses). Reads only; a run with
-an unreadable part says which file.
+(``<name>-d<density>-s<seed>``, any folder holding a ``config.json``): the steps reached
+(newest checkpoint or final model) and the run's budget (``config.json``), whether it
+finished (its final model's metadata ``final.json`` at the budget), the held-out
+(train-split) success rate of every evaluation, and the step of the best held-out mean
+return (the checkpoint the benchmark uses). Reads only; a run with an unreadable part says
+which file.
 
 :func:`keep_files` lists what a later machine needs to resume or benchmark a run (its
 config, curve, best model, and the final model of a finished run or the newest checkpoint
@@ -29,8 +30,24 @@ def find_runs(folder: Path) -> list[Path]:
     return sorted(d for d in folder.iterdir() if (d / "config.json").is_file())
 
 
+def _final_steps(run: Path) -> int:
+    """Steps of the run's final model by its metadata (``final.json``), 0 without one."""
+    path = run / "final.json"
+    if not path.is_file():
+        return 0
+    try:
+        return int(json.loads(path.read_text(encoding="utf-8"))["timesteps"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: {type(exc).__name__}: {exc}") from None
+
+
 def _progress(run: Path) -> tuple[int, int, bool]:
-    """(newest checkpoint's steps, budget, finished) of a run, from its files."""
+    """(steps, budget, finished) of a run, from its files.
+
+    The steps are the newest checkpoint's, or the final model's (``final.json``) where that
+    is more: a run kept without its checkpoints and models (as under ``results/``) still
+    reads as finished.
+    """
     try:
         cfg = json.loads((run / "config.json").read_text(encoding="utf-8"))
         budget = int(cfg["train"]["total_timesteps"])
@@ -38,7 +55,8 @@ def _progress(run: Path) -> tuple[int, int, bool]:
         raise ValueError(f"{run / 'config.json'}: {type(exc).__name__}: {exc}") from None
     ckpt = latest_checkpoint(run)
     steps = int(re.search(r"ckpt_(\d+)_steps", ckpt.name).group(1)) if ckpt else 0
-    return steps, budget, (run / "final.zip").is_file() and steps >= budget
+    final = _final_steps(run)
+    return max(steps, final), budget, final >= budget
 
 
 def run_status(run: Path) -> dict[str, Any]:

@@ -50,6 +50,13 @@ def test_status_rows_say_steps_budget_finished_and_the_curve(tmp_path, capsys):
             "ppo_none-d1-s1/checkpoints/ckpt_128_steps.zip"} <= files
     assert not any(f.startswith("ppo_none-d1-s0/checkpoints") for f in files)
     assert "ppo_none-d1-s1/final.zip" not in files
+    # a run kept without its models and checkpoints (as under results/) still reads finished
+    run = tmp_path / "ppo_none-d1-s0"
+    for z in [run / "final.zip", run / "best" / "best_model.zip", *run.glob("checkpoints/*")]:
+        z.unlink()
+    assert main(["runs-status", str(tmp_path)]) == 0
+    first = json.loads(capsys.readouterr().out.splitlines()[0])
+    assert (first["steps"], first["budget"], first["finished"]) == (128, 128, True)
 
 
 def test_a_broken_config_is_named_and_an_empty_folder_says_so(tmp_path, capsys):

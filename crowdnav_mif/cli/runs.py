@@ -34,8 +34,9 @@ def _register_runs_status(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "runs-status", help="where each PPO training run of a folder stands",
         description="One row per training run directory of FOLDER (each holding a "
-        "config.json, as `crowdnav-mif train --out FOLDER` writes them): the newest "
-        "checkpoint's steps and the budget, whether it finished, the step of the best held-out "
+        "config.json, as `crowdnav-mif train --out FOLDER` writes them): the steps reached "
+        "(newest checkpoint or final model) and the budget, whether it finished, the step of "
+        "the best held-out "
         "mean return (the model the benchmark uses) and the held-out success of every "
         "evaluation. Reads only. Default output: one JSON line per run.",
     )

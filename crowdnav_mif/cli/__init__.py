@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "agents",  # train / evaluate / benchmark
     "compare",  # compare (paired statistics, why-it-loses)
     "cache",  # cache build / info / clear
+    "runs",  # runs-status / forecast-swap / ship-weights
 )
 
 

@@ -46,6 +46,12 @@ def default_config() -> dict[str, Any]:
         # residual on the MPC planner (agents.residual): {scale: 0.5, planner: {...}};
         # empty = the policy's action is the velocity itself
         "residual": {},
+        # warm start by behaviour cloning of the MPC planner (agents.bc.BC_DEFAULTS):
+        # {episodes: 200, dagger_rounds: 0, ...}; empty = PPO from a random init
+        "bc": {},
+        # density curriculum (agents.curriculum): {densities: [3, 6, 10], threshold: 0.9,
+        # window: 100}; empty = train at env.density throughout
+        "curriculum": {},
         # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
         "features": {"type": "flat", "kwargs": {}},
         "ppo": {
@@ -222,6 +228,11 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
     if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
         raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
                           f"'sharded', got {cfg['train']['vec_env']!r}")
+    from agents.bc import bc_config
+    from agents.curriculum import curriculum_config
+
+    bc_config(cfg)
+    curriculum_config(cfg)
     drop = cfg["drop_observations"]
     if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
         raise ConfigError(f"agent config 'drop_observations' must be a list of names, got {drop!r}")

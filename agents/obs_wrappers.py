@@ -126,6 +126,11 @@ class GoalFrame(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"goal_frame needs action_type 'holonomic', got '{kind}'")
         self._cs = (1.0, 0.0)
 
+    @property
+    def frame(self) -> tuple[float, float]:
+        """(cos theta, sin theta) of the latest observation's frame."""
+        return self._cs
+
     def _frame(self, obs: dict[str, Any]) -> dict[str, Any]:
         g = np.asarray(obs["robot"], dtype=np.float64)
         norm = float(np.hypot(g[0], g[1]))

@@ -55,6 +55,11 @@ class ResidualPlanner(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.observation_space = spaces.Dict(sp)
         self._v_plan = np.zeros(2)
 
+    @property
+    def planned_velocity(self) -> np.ndarray:
+        """The planner's velocity [m/s] for the latest observation, (2,)."""
+        return self._v_plan.copy()
+
     def _with_plan(self, obs: dict[str, Any]) -> dict[str, Any]:
         u = self.env.unwrapped
         self._v_plan = self.planner.plan(obs, np.asarray(u.scene().robot_pos, float))

@@ -64,7 +64,7 @@ def make_env(
     render_mode: str | None = None, drop_observations: Sequence[str] = (),
     forecast_subset: Mapping[str, Any] | None = None, goal_frame: bool = False,
     forecast_features: bool = False, residual: Mapping[str, Any] | None = None,
-    held_forecast: bool = False,
+    held_forecast: bool = False, expert: Mapping[str, Any] | None = None,
 ) -> EpisodeSeeds:
     """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
 
@@ -77,7 +77,10 @@ def make_env(
     non-empty ``residual`` (``scale``, ``planner``) makes actions corrections to the MPC
     planner's (:class:`agents.residual.ResidualPlanner`: it reads the full forecast);
     ``held_forecast`` (innermost, under all of them) replaces the forecast by the pedestrians
-    held in place (:class:`~agents.obs_wrappers.HeldForecast`, the forecast-swap ablation).
+    held in place (:class:`~agents.obs_wrappers.HeldForecast`, the forecast-swap ablation);
+    ``expert`` (MPCPlanner kwargs; None: off) labels each observation with the planner's
+    action in this policy's action space, ``info["expert_action"]`` (:mod:`agents.bc`: the
+    planner reads the env's own observation, below every other wrapper).
     Importing ``crowdnav_mif``
     registers the forum ids, also inside SubprocVecEnv workers.
     """
@@ -87,6 +90,10 @@ def make_env(
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
     env = gym.make(env_id, **kwargs)
+    if expert is not None:
+        from agents.bc import PlannerExpert
+
+        env = PlannerExpert(env, expert)
     if held_forecast:
         from agents.obs_wrappers import HeldForecast
 
@@ -113,6 +120,10 @@ def make_env(
         from agents.obs_wrappers import GoalFrame
 
         env = GoalFrame(env)
+    if expert is not None:
+        from agents.bc import ExpertAction
+
+        env = ExpertAction(env)
     return EpisodeSeeds(env, seeds)
 
 

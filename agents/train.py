@@ -361,7 +361,9 @@ def train(
     try:
         model, ckpt = _build_model(config, env, run_dir, resume, notes)
         checkpoint_cls, _ = _atomic_callbacks()
-        callbacks: list[Any] = []
+        if ckpt is None:
+            _warm_start(model, config, run_dir, log)
+        callbacks: list[Any] = _extra_callbacks(config, run_dir)
         if int(tr["checkpoint_freq"]) > 0:
             callbacks.append(checkpoint_cls(
                 max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir))
@@ -414,6 +416,30 @@ def train(
         run_dir, final, best if best.is_file() else None, int(model.num_timesteps), wall,
         done / wall if wall > 0 else float("nan"), curve, ckpt, notes, data_source,
     )
+
+
+def _warm_start(model: Any, config: Mapping[str, Any], run_dir: Path,
+                log: Callable[[str], None]) -> None:
+    """Behaviour cloning of the planner (agents.bc) when configured; a step-0 checkpoint.
+
+    The checkpoint makes a ``--resume`` after a kill continue from the cloned weights
+    instead of cloning again.
+    """
+    if not config.get("bc"):
+        return
+    from agents.bc import warm_start
+
+    warm_start(model, config, run_dir, log)
+    save_model_atomic(model, checkpoint_path(run_dir, 0))
+
+
+def _extra_callbacks(config: Mapping[str, Any], run_dir: Path) -> list[Any]:
+    """The density curriculum (agents.curriculum) when configured."""
+    if not config.get("curriculum"):
+        return []
+    from agents.curriculum import make_curriculum
+
+    return [make_curriculum(config, run_dir)]
 
 
 @contextlib.contextmanager

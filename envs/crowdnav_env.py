@@ -346,6 +346,12 @@ class CrowdNavForumEnv(gym.Env):
                 self.forecaster.day_cache(day)
         return time.perf_counter() - t0
 
+    def set_density(self, density: int) -> None:
+        """Overlay ``density`` time windows from the next ``reset`` on (a curriculum's knob)."""
+        if isinstance(density, bool) or not isinstance(density, int | np.integer) or density < 1:
+            raise ConfigError(f"density must be an integer >= 1, got {density!r}")
+        self.config["density"] = int(density)
+
     # --- planner access -------------------------------------------------------------------
 
     def scene(self) -> Scene:

@@ -65,6 +65,9 @@ class StandInEnv(gym.Env):
                      self.v_max, self.dt, self.ped_pos.copy(), self.ped_vel.copy(), self.r,
                      (0.0, 12.0, 0.0, 8.0))
 
+    def set_density(self, density: int) -> None:
+        self.cfg["density"] = int(density)
+
     def velocity_to_action(self, v: np.ndarray) -> np.ndarray:
         return np.clip(np.asarray(v, float) / self.v_max, -1, 1).astype(np.float32)
 

@@ -1,0 +1,194 @@
+"""Behaviour cloning of the planner (agents.bc) and the density curriculum (agents.curriculum)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.planner import MPCPlanner
+from agents.rollout import make_env
+from crowdnav_mif.config import ConfigError
+
+ENV = "CrowdNavForum-v0"
+CV = {"density": 1, "observation": {"predictor": "cv", "forecast_mode": "online"}}
+
+
+def _positions(env, act, seed: int, steps: int = 40) -> np.ndarray:
+    obs, info = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(act(obs, info))
+        out.append(np.asarray(env.unwrapped.scene().robot_pos, float))
+        if term or trunc:
+            break
+    return np.array(out)
+
+
+@pytest.mark.parametrize("goal_frame", [False, True])
+def test_expert_labels_drive_the_planners_own_rollout(goal_frame: bool) -> None:
+    """Acting on the labels (in the goal frame or not) is the planner's own rollout."""
+    labelled = make_env(ENV, CV, expert={}, goal_frame=goal_frame)
+    got = _positions(labelled, lambda obs, info: info["expert_action"], seed=5)
+    plain, planner = make_env(ENV, CV), MPCPlanner()
+
+    def mpc(obs, info):
+        if not hasattr(mpc, "started"):
+            planner.reset(plain)
+            mpc.started = True
+        return planner.act(obs, plain)
+
+    want = _positions(plain, mpc, seed=5)
+    assert len(got) == len(want) > 5
+    np.testing.assert_allclose(got, want, atol=1e-4)
+
+
+def test_expert_labels_of_the_residual_on_its_own_planner_are_zero() -> None:
+    env = make_env(ENV, CV, expert={}, residual={"scale": 0.5})
+    obs, info = env.reset(seed=2)
+    labels = [info["expert_action"]]
+    for _ in range(20):
+        obs, _, term, trunc, info = env.step(np.array([0.3, -0.2], np.float32))
+        labels.append(info["expert_action"])
+        if term or trunc:
+            break
+    assert np.abs(np.array(labels)).max() < 1e-5
+
+
+def test_collect_counts_episodes_and_discounts_returns() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.bc import _returns, collect
+
+    assert _returns([1.0, 0.0, 2.0], 0.5) == pytest.approx([1.5, 1.0, 2.0])
+    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={})] * 2)
+    venv.seed(3)
+    demos = collect(venv, 3, gamma=0.9)
+    venv.close()
+    assert len(demos.successes) == 3 and set(np.unique(demos.episode)) == {0, 1, 2}
+    assert demos.actions.shape == (len(demos), 2) and np.abs(demos.actions).max() <= 1.0
+    assert set(demos.obs) == set(make_env(ENV, CV).observation_space.spaces)
+
+
+def _tiny(tmp_path, **over):
+    from agents.config import load_agent_config
+
+    cfg = {"env": CV, "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
+                              "policy_kwargs": {"net_arch": [32, 32]}},
+           "train": {"total_timesteps": 0, "n_envs": 1, "vec_env": "dummy",
+                     "progress_bar": False, "tensorboard": False, "checkpoint_freq": 0,
+                     "eval_freq": 0}}
+    for k, v in over.items():
+        cfg[k] = {**cfg.get(k, {}), **v} if isinstance(v, dict) and k in cfg else v
+    return load_agent_config("ppo_cv", overrides=cfg)
+
+
+def _planner_mse(model, cfg, seed: int) -> float:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.bc import collect
+    from agents.config import obs_options
+
+    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, **obs_options(cfg))])
+    venv.seed(seed)
+    demos = collect(venv, 4, gamma=0.99)
+    venv.close()
+    pred, _ = model.predict(demos.obs, deterministic=True)
+    return float(((pred - demos.actions) ** 2).sum(-1).mean())
+
+
+def test_cloned_policy_reproduces_the_planner_on_new_episodes(tmp_path) -> None:
+    """BC only (no PPO steps): the saved model acts as the planner on unseen episodes."""
+    from stable_baselines3 import PPO
+
+    from agents.artifact import load_model
+    from agents.config import obs_options
+    from agents.train import train
+
+    cfg = _tiny(tmp_path, bc={"episodes": 12, "epochs": 60, "value_epochs": 2})
+    res = train(cfg, out_dir=tmp_path, log=lambda m: None)
+    model, _ = load_model(res.final_model)
+    untrained = PPO("MultiInputPolicy", make_env(ENV, CV, **obs_options(cfg)),
+                    policy_kwargs={"net_arch": [32, 32]}, seed=0)
+    cloned, before = _planner_mse(model, cfg, 99), _planner_mse(untrained, cfg, 99)
+    report = json.loads((res.run_dir / "bc.json").read_text())
+    assert report["rounds"][0]["states"] > 100 and report["expert_success"] > 0.5
+    assert cloned < 0.1 and cloned < 0.25 * before, (cloned, before)
+    assert res.timesteps == 0 and float(model.policy.log_std.detach().mean()) == pytest.approx(-1.0)
+
+
+def test_bc_plus_ppo_saves_a_step0_checkpoint_and_reloads(tmp_path) -> None:
+    from agents.artifact import load_model
+    from agents.config import obs_options
+    from agents.rollout import SB3Policy, run_episode
+    from agents.train import checkpoint_path, train
+
+    cfg = _tiny(tmp_path, bc={"episodes": 3, "epochs": 2, "value_epochs": 1,
+                              "dagger_rounds": 1, "dagger_episodes": 2},
+                train={"total_timesteps": 64})
+    res = train(cfg, out_dir=tmp_path, log=lambda m: None)
+    assert checkpoint_path(res.run_dir, 0).is_file() and res.timesteps == 64
+    report = json.loads((res.run_dir / "bc.json").read_text())
+    assert [r["round"] for r in report["rounds"]] == [0, 1]
+    assert report["rounds"][1]["states"] > report["rounds"][0]["states"]
+    records = []
+    for _ in range(2):
+        model, _ = load_model(res.final_model)
+        env = make_env(ENV, CV, **obs_options(cfg))
+        records.append(run_episode(env, SB3Policy(model), seed=7).as_row())
+    assert records[0] == records[1]
+
+
+def test_bc_config_errors_name_the_key() -> None:
+    from agents.config import load_agent_config
+
+    with pytest.raises(ConfigError, match="unknown key 'episodez' in agent config bc"):
+        load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
+    with pytest.raises(ConfigError, match="'bc.epochs' must be an integer >= 1"):
+        load_agent_config("ppo_cv", overrides={"bc": {"epochs": 0}})
+    with pytest.raises(ConfigError, match="'curriculum.densities' must be a list"):
+        load_agent_config("ppo_cv", overrides={"curriculum": {"densities": [3, 0]}})
+
+
+def test_curriculum_raises_the_density_on_the_standin_env(tmp_path, standin_path) -> None:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.curriculum import DensityCurriculum
+
+    venv = DummyVecEnv([lambda: make_env(standin_path, {})] * 2)
+    model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, seed=0)
+    model.set_logger(configure(None, []))
+    state = tmp_path / "curriculum.json"
+
+    def run(cb, outcomes):
+        for ok in outcomes:
+            cb.update_locals({"dones": np.array([True, False]),
+                              "infos": [{"success": ok}, {}]})
+            cb.on_step()
+
+    cb = DensityCurriculum([1, 3, 6], threshold=0.75, window=4, state_path=state)
+    cb.init_callback(model)
+    cb.on_training_start({}, {})
+    assert venv.get_attr("cfg")[0]["density"] == 1
+    run(cb, [True, False, False, True, True, True])  # windows 0.5, 0.5, 0.75 -> level up
+    assert cb.density == 3 and all(c["density"] == 3 for c in venv.get_attr("cfg"))
+    run(cb, [True, True, True])  # the window restarted: 3 episodes are not yet a window
+    assert cb.density == 3
+    again = DensityCurriculum([1, 3, 6], threshold=0.75, window=4, state_path=state)
+    again.init_callback(model)
+    venv.env_method("set_density", 1)
+    again.on_training_start({}, {})  # a resumed run continues at the level reached
+    assert again.density == 3 and venv.get_attr("cfg")[0]["density"] == 3
+    assert json.loads(state.read_text())["history"][0] == {"timesteps": 0, "from": 1,
+                                                           "success": 0.75}
+
+
+def test_env_set_density_checks_its_value() -> None:
+    env = make_env(ENV, CV)
+    env.unwrapped.set_density(3)
+    assert env.unwrapped.config["density"] == 3
+    with pytest.raises(ConfigError, match="density must be an integer >= 1, got 0"):
+        env.unwrapped.set_density(0)

@@ -231,7 +231,9 @@ def collect(venv: Any, n_episodes: int, gamma: float,
         actions = labels if act is None else np.asarray(act(obs), np.float32)
         nxt, rewards, dones, infos = venv.step(actions)
         for i in range(n):
-            bufs[i].append(({k: v[i] for k, v in obs.items()}, labels[i], float(rewards[i])))
+            # copies: labels[i] is overwritten below, and obs rows may be views of a buffer
+            bufs[i].append(({k: v[i].copy() for k, v in obs.items()}, labels[i].copy(),
+                            float(rewards[i])))
             if dones[i] and len(successes) < n_episodes:
                 ret = _returns([r for _, _, r in bufs[i]], gamma)
                 ep = len(successes)

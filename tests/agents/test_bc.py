@@ -56,19 +56,34 @@ def test_expert_labels_of_the_residual_on_its_own_planner_are_zero() -> None:
     assert np.abs(np.array(labels)).max() < 1e-5
 
 
-def test_collect_counts_episodes_and_discounts_returns() -> None:
+def test_collect_keeps_each_states_own_label_and_return() -> None:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.bc import _returns, collect
 
     assert _returns([1.0, 0.0, 2.0], 0.5) == pytest.approx([1.5, 1.0, 2.0])
-    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={})] * 2)
+    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, goal_frame=True)])
     venv.seed(3)
-    demos = collect(venv, 3, gamma=0.9)
+    demos = collect(venv, 2, gamma=0.9)
     venv.close()
-    assert len(demos.successes) == 3 and set(np.unique(demos.episode)) == {0, 1, 2}
-    assert demos.actions.shape == (len(demos), 2) and np.abs(demos.actions).max() <= 1.0
+    assert len(demos.successes) == 2 and set(np.unique(demos.episode)) == {0, 1}
     assert set(demos.obs) == set(make_env(ENV, CV).observation_space.spaces)
+    # the same episode stepped by hand: its labels, observations and returns, state by state
+    env = make_env(ENV, CV, expert={}, goal_frame=True)
+    obs, info = env.reset(seed=3)
+    labels, robots, rewards = [], [], []
+    while True:
+        labels.append(info["expert_action"])
+        robots.append(obs["robot"])
+        obs, reward, term, trunc, info = env.step(info["expert_action"])
+        rewards.append(reward)
+        if term or trunc:
+            break
+    first = demos.episode == 0
+    np.testing.assert_array_equal(demos.actions[first], np.array(labels))
+    np.testing.assert_array_equal(demos.obs["robot"][first], np.array(robots))
+    np.testing.assert_allclose(demos.returns[first], _returns(rewards, 0.9))
+    assert len(np.unique(demos.actions[first], axis=0)) > 1
 
 
 def _tiny(tmp_path, **over):

@@ -49,6 +49,9 @@ def default_config() -> dict[str, Any]:
         # warm start by behaviour cloning of the MPC planner (agents.bc.BC_DEFAULTS):
         # {episodes: 200, dagger_rounds: 0, ...}; empty = PPO from a random init
         "bc": {},
+        # add the planner's predicted risk of candidate velocities (PlannerCosts):
+        # {n_headings: 16, speeds: [0.5, 1.0]} or {}; null = off
+        "planner_costs": None,
         # density curriculum (agents.curriculum): {densities: [3, 6, 10], threshold: 0.9,
         # window: 100}; empty = train at env.density throughout
         "curriculum": {},
@@ -290,6 +293,8 @@ def obs_options(config: Mapping[str, Any]) -> dict[str, Any]:
         out["forecast_features"] = True
     if config.get("held_forecast", False):
         out["held_forecast"] = True
+    if config.get("planner_costs") is not None:
+        out["planner_costs"] = dict(config["planner_costs"])
     if config.get("residual", {}):
         out["residual"] = dict(config["residual"])
     return out

@@ -28,7 +28,8 @@ SLOT_KEYS: tuple[tuple[str, bool], ...] = (
     ("forecast_approach", False),  # agents.obs_wrappers.ForecastFeatures
 )
 #: robot-level entries, in order (the first three numbers of "robot" are positions)
-ROBOT_KEYS: tuple[str, ...] = ("robot", "planner_velocity")  # the latter: agents.residual
+#: ("planner_velocity": agents.residual; "planner_costs": agents.obs_wrappers.PlannerCosts)
+ROBOT_KEYS: tuple[str, ...] = ("robot", "planner_velocity", "planner_costs")
 
 
 def _mlp(n_in: int, hidden: int, n_out: int) -> nn.Sequential:

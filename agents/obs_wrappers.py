@@ -246,3 +246,60 @@ class ForecastFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         live &= np.asarray(observation["pedestrians_mask"]).reshape(self.k, 1) > 0.5
         out *= live[..., None]
         return dict(observation, forecast_approach=out.astype(np.float32).ravel())
+
+
+class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Adds ``planner_costs``: the planner's predicted risk of candidate velocities.
+
+    For C = 1 + ``n_headings`` x len(``speeds``) candidate velocities (stopping, then evenly
+    spaced headings starting at the goal direction, at each speed), the two forecast terms of
+    :meth:`agents.planner.MPCPlanner.costs` against the full forecast: the expected
+    discounted collision risk and the proximity cost, each clipped to [0, 2] and halved.
+    The policy reads "going this way collides in 1 s with probability 0.7" directly, which
+    the MPC planner computes but a policy would have to learn from coordinates. The
+    candidates are in the goal-aligned frame whatever the wrappers above do (the first
+    heading is the goal's), so ``GoalFrame`` leaves the entry as it is.
+
+    Args:
+        env: a forum env (or wrapper) with the env's own forecast entries (sits where
+            :class:`ForecastFeatures` does).
+        n_headings: candidate headings.
+        speeds: candidate speeds as fractions of v_max.
+    """
+
+    def __init__(self, env: gym.Env, n_headings: int = 16,
+                 speeds: Sequence[float] = (0.5, 1.0)) -> None:
+        from agents.planner import MPCPlanner
+
+        gym.utils.RecordConstructorArgs.__init__(self, n_headings=n_headings, speeds=speeds)
+        super().__init__(env)
+        only = {"w_progress": 0.0, "w_smooth": 0.0, "n_headings": n_headings,
+                "speeds": tuple(speeds)}
+        self.risk = MPCPlanner(w_collision=1.0, w_proximity=0.0, **only)
+        self.proximity = MPCPlanner(w_collision=0.0, w_proximity=1.0, **only)
+        self.c = 1 + int(n_headings) * len(speeds)
+        sp = dict(env.observation_space.spaces)
+        sp["planner_costs"] = spaces.Box(0.0, 1.0, (2 * self.c,), np.float32)
+        self.observation_space = spaces.Dict(sp)
+
+    def _costs(self, obs: dict[str, Any]) -> dict[str, Any]:
+        goal = np.asarray(obs["robot"][:2], float)
+        pos = np.asarray(self.env.unwrapped.scene().robot_pos, float)
+        cands = self.risk.candidates(goal)[: self.c]  # without the "previous velocity" one
+        futures = self.risk.futures(obs)
+        out = [self.risk.costs(cands, goal, pos, *futures),
+               self.proximity.costs(cands, goal, pos, *futures)]
+        costs = np.clip(np.concatenate(out), 0.0, 2.0) / 2.0
+        return dict(obs, planner_costs=costs.astype(np.float32))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Reset; the planners read the forecast layout."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.risk.reset(self.env)
+        self.proximity.reset(self.env)
+        return self._costs(obs), info
+
+    def step(self, action: Any):
+        """Step; costs of the next observation."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._costs(obs), reward, terminated, truncated, info

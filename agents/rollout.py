@@ -65,6 +65,7 @@ def make_env(
     forecast_subset: Mapping[str, Any] | None = None, goal_frame: bool = False,
     forecast_features: bool = False, residual: Mapping[str, Any] | None = None,
     held_forecast: bool = False, expert: Mapping[str, Any] | None = None,
+    planner_costs: Mapping[str, Any] | None = None,
 ) -> EpisodeSeeds:
     """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
 
@@ -78,6 +79,8 @@ def make_env(
     planner's (:class:`agents.residual.ResidualPlanner`: it reads the full forecast);
     ``held_forecast`` (innermost, under all of them) replaces the forecast by the pedestrians
     held in place (:class:`~agents.obs_wrappers.HeldForecast`, the forecast-swap ablation);
+    ``planner_costs`` (kwargs of :class:`~agents.obs_wrappers.PlannerCosts`; None: off) adds
+    the planner's predicted risk of candidate velocities from the full forecast;
     ``expert`` (MPCPlanner kwargs; None: off) labels each observation with the planner's
     action in this policy's action space, ``info["expert_action"]`` (:mod:`agents.bc`: the
     planner reads the env's own observation, below every other wrapper).
@@ -106,6 +109,10 @@ def make_env(
         from agents.obs_wrappers import ForecastFeatures
 
         env = ForecastFeatures(env)
+    if planner_costs is not None:
+        from agents.obs_wrappers import PlannerCosts
+
+        env = PlannerCosts(env, **dict(planner_costs))
     if forecast_subset and "forecast" in env.observation_space.spaces:
         from agents.obs_wrappers import ForecastSubset
 

@@ -207,3 +207,34 @@ def test_env_set_density_checks_its_value() -> None:
     assert env.unwrapped.config["density"] == 3
     with pytest.raises(ConfigError, match="density must be an integer >= 1, got 0"):
         env.unwrapped.set_density(0)
+
+
+def test_planner_costs_see_a_pedestrian_on_the_way_to_the_goal() -> None:
+    from agents.obs_wrappers import PlannerCosts
+
+    env = make_env(ENV, CV, planner_costs={}, goal_frame=True)
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(np.array([0.5, 0.0], np.float32))
+    wrapper = env
+    while not isinstance(wrapper, PlannerCosts):
+        wrapper = wrapper.env
+    sp = wrapper.env.observation_space
+    crafted = {k: np.zeros(s.shape, np.float32) for k, s in sp.spaces.items()}
+    crafted["robot"][:3] = [6.0, 0.0, 6.0]  # goal 6 m along +x
+    k, n, h, _ = wrapper.env.unwrapped.builder.shapes["forecast"]
+    crafted["pedestrians"][:4] = [1.5, 0.0, 0.0, 0.0]  # one standing pedestrian 1.5 m ahead
+    crafted["pedestrians_mask"][0] = 1.0
+    crafted["forecast"].reshape(k, n, h, 2)[0, 0] = [1.5, 0.0]
+    crafted["forecast_prob"].reshape(k, n)[0, 0] = 1.0
+    costs = wrapper._costs(crafted)["planner_costs"].reshape(2, -1)
+    risk, prox = costs
+    # index 0: stop; 1..16: 0.5 v_max at headings 0, 22.5, ... deg from the goal; 17..32: v_max
+    # contact + margin 0.7 m: 0.8 m to go, first predicted contact on the 0.1 s plan grid at
+    # 1.4 s (0.6 m/s) and 0.7 s (1.2 m/s): exp(-t / 1.5 s), halved
+    assert risk[0] == 0.0
+    assert risk[1] == pytest.approx(np.exp(-1.4 / 1.5) / 2, abs=1e-4)
+    assert risk[17] == pytest.approx(np.exp(-0.7 / 1.5) / 2, abs=1e-4)
+    assert risk[9] == 0.0 and risk[25] == 0.0  # walking away from it
+    assert prox[17] > prox[25] and costs.min() >= 0.0 and costs.max() <= 1.0

@@ -46,6 +46,15 @@ def default_config() -> dict[str, Any]:
         # residual on the MPC planner (agents.residual): {scale: 0.5, planner: {...}};
         # empty = the policy's action is the velocity itself
         "residual": {},
+        # warm start by behaviour cloning of the MPC planner (agents.bc.BC_DEFAULTS):
+        # {episodes: 200, dagger_rounds: 0, ...}; empty = PPO from a random init
+        "bc": {},
+        # add the planner's predicted risk of candidate velocities (PlannerCosts):
+        # {n_headings: 16, speeds: [0.5, 1.0]} or {}; null = off
+        "planner_costs": None,
+        # density curriculum (agents.curriculum): {densities: [3, 6, 10], threshold: 0.9,
+        # window: 100}; empty = train at env.density throughout
+        "curriculum": {},
         # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
         "features": {"type": "flat", "kwargs": {}},
         "ppo": {
@@ -222,6 +231,11 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
     if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
         raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
                           f"'sharded', got {cfg['train']['vec_env']!r}")
+    from agents.bc import bc_config
+    from agents.curriculum import curriculum_config
+
+    bc_config(cfg)
+    curriculum_config(cfg)
     drop = cfg["drop_observations"]
     if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
         raise ConfigError(f"agent config 'drop_observations' must be a list of names, got {drop!r}")
@@ -279,6 +293,8 @@ def obs_options(config: Mapping[str, Any]) -> dict[str, Any]:
         out["forecast_features"] = True
     if config.get("held_forecast", False):
         out["held_forecast"] = True
+    if config.get("planner_costs") is not None:
+        out["planner_costs"] = dict(config["planner_costs"])
     if config.get("residual", {}):
         out["residual"] = dict(config["residual"])
     return out

@@ -362,7 +362,9 @@ def train(
     try:
         model, ckpt = _build_model(config, env, run_dir, resume, notes)
         checkpoint_cls, _ = _atomic_callbacks()
-        callbacks: list[Any] = []
+        if ckpt is None:
+            _warm_start(model, config, run_dir, log)
+        callbacks: list[Any] = _extra_callbacks(config, run_dir)
         if int(tr["checkpoint_freq"]) > 0:
             callbacks.append(checkpoint_cls(
                 max(int(tr["checkpoint_freq"]) // int(tr["n_envs"]), 1), run_dir, config))
@@ -424,7 +426,8 @@ class RunExistsError(FileExistsError):
 
 
 #: what a run directory holds (docs at the top of this module)
-RUN_ENTRIES = ("config.json", "final.zip", "final.json", "checkpoints", "best", "eval", "tb")
+RUN_ENTRIES = ("config.json", "final.zip", "final.json", "checkpoints", "best", "eval", "tb",
+               "bc.json", "curriculum.json")
 
 
 def holds_run(run_dir: Path) -> bool:
@@ -453,6 +456,30 @@ def claim_run_dir(run_dir: Path, resume: bool, overwrite: bool) -> None:
             elif p.exists():
                 p.unlink()
     run_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _warm_start(model: Any, config: Mapping[str, Any], run_dir: Path,
+                log: Callable[[str], None]) -> None:
+    """Behaviour cloning of the planner (agents.bc) when configured; a step-0 checkpoint.
+
+    The checkpoint makes a ``--resume`` after a kill continue from the cloned weights
+    instead of cloning again.
+    """
+    if not config.get("bc"):
+        return
+    from agents.bc import warm_start
+
+    warm_start(model, config, run_dir, log)
+    save_model_atomic(model, checkpoint_path(run_dir, 0), checkpoint_metadata(config, 0))
+
+
+def _extra_callbacks(config: Mapping[str, Any], run_dir: Path) -> list[Any]:
+    """The density curriculum (agents.curriculum) when configured."""
+    if not config.get("curriculum"):
+        return []
+    from agents.curriculum import make_curriculum
+
+    return [make_curriculum(config, run_dir)]
 
 
 @contextlib.contextmanager

@@ -1,0 +1,240 @@
+"""Behaviour cloning of the planner (agents.bc) and the density curriculum (agents.curriculum)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.planner import MPCPlanner
+from agents.rollout import make_env
+from crowdnav_mif.config import ConfigError
+
+ENV = "CrowdNavForum-v0"
+CV = {"density": 1, "observation": {"predictor": "cv", "forecast_mode": "online"}}
+
+
+def _positions(env, act, seed: int, steps: int = 40) -> np.ndarray:
+    obs, info = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(act(obs, info))
+        out.append(np.asarray(env.unwrapped.scene().robot_pos, float))
+        if term or trunc:
+            break
+    return np.array(out)
+
+
+@pytest.mark.parametrize("goal_frame", [False, True])
+def test_expert_labels_drive_the_planners_own_rollout(goal_frame: bool) -> None:
+    """Acting on the labels (in the goal frame or not) is the planner's own rollout."""
+    labelled = make_env(ENV, CV, expert={}, goal_frame=goal_frame)
+    got = _positions(labelled, lambda obs, info: info["expert_action"], seed=5)
+    plain, planner = make_env(ENV, CV), MPCPlanner()
+
+    def mpc(obs, info):
+        if not hasattr(mpc, "started"):
+            planner.reset(plain)
+            mpc.started = True
+        return planner.act(obs, plain)
+
+    want = _positions(plain, mpc, seed=5)
+    assert len(got) == len(want) > 5
+    np.testing.assert_allclose(got, want, atol=1e-4)
+
+
+def test_expert_labels_of_the_residual_on_its_own_planner_are_zero() -> None:
+    env = make_env(ENV, CV, expert={}, residual={"scale": 0.5})
+    obs, info = env.reset(seed=2)
+    labels = [info["expert_action"]]
+    for _ in range(20):
+        obs, _, term, trunc, info = env.step(np.array([0.3, -0.2], np.float32))
+        labels.append(info["expert_action"])
+        if term or trunc:
+            break
+    assert np.abs(np.array(labels)).max() < 1e-5
+
+
+def test_collect_keeps_each_states_own_label_and_return() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.bc import _returns, collect
+
+    assert _returns([1.0, 0.0, 2.0], 0.5) == pytest.approx([1.5, 1.0, 2.0])
+    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, goal_frame=True)])
+    venv.seed(3)
+    demos = collect(venv, 2, gamma=0.9)
+    venv.close()
+    assert len(demos.successes) == 2 and set(np.unique(demos.episode)) == {0, 1}
+    assert set(demos.obs) == set(make_env(ENV, CV).observation_space.spaces)
+    # the same episode stepped by hand: its labels, observations and returns, state by state
+    env = make_env(ENV, CV, expert={}, goal_frame=True)
+    obs, info = env.reset(seed=3)
+    labels, robots, rewards = [], [], []
+    while True:
+        labels.append(info["expert_action"])
+        robots.append(obs["robot"])
+        obs, reward, term, trunc, info = env.step(info["expert_action"])
+        rewards.append(reward)
+        if term or trunc:
+            break
+    first = demos.episode == 0
+    np.testing.assert_array_equal(demos.actions[first], np.array(labels))
+    np.testing.assert_array_equal(demos.obs["robot"][first], np.array(robots))
+    np.testing.assert_allclose(demos.returns[first], _returns(rewards, 0.9))
+    assert len(np.unique(demos.actions[first], axis=0)) > 1
+
+
+def _tiny(tmp_path, **over):
+    from agents.config import load_agent_config
+
+    cfg = {"env": CV, "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
+                              "policy_kwargs": {"net_arch": [32, 32]}},
+           "train": {"total_timesteps": 0, "n_envs": 1, "vec_env": "dummy",
+                     "progress_bar": False, "tensorboard": False, "checkpoint_freq": 0,
+                     "eval_freq": 0}}
+    for k, v in over.items():
+        cfg[k] = {**cfg.get(k, {}), **v} if isinstance(v, dict) and k in cfg else v
+    return load_agent_config("ppo_cv", overrides=cfg)
+
+
+def _planner_mse(model, cfg, seed: int) -> float:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.bc import collect
+    from agents.config import obs_options
+
+    venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, **obs_options(cfg))])
+    venv.seed(seed)
+    demos = collect(venv, 4, gamma=0.99)
+    venv.close()
+    pred, _ = model.predict(demos.obs, deterministic=True)
+    return float(((pred - demos.actions) ** 2).sum(-1).mean())
+
+
+def test_cloned_policy_reproduces_the_planner_on_new_episodes(tmp_path) -> None:
+    """BC only (no PPO steps): the saved model acts as the planner on unseen episodes."""
+    from stable_baselines3 import PPO
+
+    from agents.artifact import load_model
+    from agents.config import obs_options
+    from agents.train import train
+
+    cfg = _tiny(tmp_path, bc={"episodes": 12, "epochs": 60, "value_epochs": 2})
+    res = train(cfg, out_dir=tmp_path, log=lambda m: None)
+    model, _ = load_model(res.final_model)
+    untrained = PPO("MultiInputPolicy", make_env(ENV, CV, **obs_options(cfg)),
+                    policy_kwargs={"net_arch": [32, 32]}, seed=0)
+    cloned, before = _planner_mse(model, cfg, 99), _planner_mse(untrained, cfg, 99)
+    report = json.loads((res.run_dir / "bc.json").read_text())
+    assert report["rounds"][0]["states"] > 100 and report["expert_success"] > 0.5
+    assert cloned < 0.1 and cloned < 0.25 * before, (cloned, before)
+    assert res.timesteps == 0 and float(model.policy.log_std.detach().mean()) == pytest.approx(-1.0)
+
+
+def test_bc_plus_ppo_saves_a_step0_checkpoint_and_reloads(tmp_path) -> None:
+    from agents.artifact import load_model
+    from agents.config import obs_options
+    from agents.rollout import SB3Policy, run_episode
+    from agents.train import checkpoint_path, train
+
+    cfg = _tiny(tmp_path, bc={"episodes": 3, "epochs": 2, "value_epochs": 1,
+                              "dagger_rounds": 1, "dagger_episodes": 2},
+                train={"total_timesteps": 64})
+    res = train(cfg, out_dir=tmp_path, log=lambda m: None)
+    assert checkpoint_path(res.run_dir, 0).is_file() and res.timesteps == 64
+    report = json.loads((res.run_dir / "bc.json").read_text())
+    assert [r["round"] for r in report["rounds"]] == [0, 1]
+    assert report["rounds"][1]["states"] > report["rounds"][0]["states"]
+    records = []
+    for _ in range(2):
+        model, _ = load_model(res.final_model)
+        env = make_env(ENV, CV, **obs_options(cfg))
+        records.append(run_episode(env, SB3Policy(model), seed=7).as_row())
+    assert records[0] == records[1]
+
+
+def test_bc_config_errors_name_the_key() -> None:
+    from agents.config import load_agent_config
+
+    with pytest.raises(ConfigError, match="unknown key 'episodez' in agent config bc"):
+        load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
+    with pytest.raises(ConfigError, match="'bc.epochs' must be an integer >= 1"):
+        load_agent_config("ppo_cv", overrides={"bc": {"epochs": 0}})
+    with pytest.raises(ConfigError, match="'curriculum.densities' must be a list"):
+        load_agent_config("ppo_cv", overrides={"curriculum": {"densities": [3, 0]}})
+
+
+def test_curriculum_raises_the_density_on_the_standin_env(tmp_path, standin_path) -> None:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.curriculum import DensityCurriculum
+
+    venv = DummyVecEnv([lambda: make_env(standin_path, {})] * 2)
+    model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, seed=0)
+    model.set_logger(configure(None, []))
+    state = tmp_path / "curriculum.json"
+
+    def run(cb, outcomes):
+        for ok in outcomes:
+            cb.update_locals({"dones": np.array([True, False]),
+                              "infos": [{"success": ok}, {}]})
+            cb.on_step()
+
+    cb = DensityCurriculum([1, 3, 6], threshold=0.75, window=4, state_path=state)
+    cb.init_callback(model)
+    cb.on_training_start({}, {})
+    assert venv.get_attr("cfg")[0]["density"] == 1
+    run(cb, [True, False, False, True, True, True])  # windows 0.5, 0.5, 0.75 -> level up
+    assert cb.density == 3 and all(c["density"] == 3 for c in venv.get_attr("cfg"))
+    run(cb, [True, True, True])  # the window restarted: 3 episodes are not yet a window
+    assert cb.density == 3
+    again = DensityCurriculum([1, 3, 6], threshold=0.75, window=4, state_path=state)
+    again.init_callback(model)
+    venv.env_method("set_density", 1)
+    again.on_training_start({}, {})  # a resumed run continues at the level reached
+    assert again.density == 3 and venv.get_attr("cfg")[0]["density"] == 3
+    assert json.loads(state.read_text())["history"][0] == {"timesteps": 0, "from": 1,
+                                                           "success": 0.75}
+
+
+def test_env_set_density_checks_its_value() -> None:
+    env = make_env(ENV, CV)
+    env.unwrapped.set_density(3)
+    assert env.unwrapped.config["density"] == 3
+    with pytest.raises(ConfigError, match="density must be an integer >= 1, got 0"):
+        env.unwrapped.set_density(0)
+
+
+def test_planner_costs_see_a_pedestrian_on_the_way_to_the_goal() -> None:
+    from agents.obs_wrappers import PlannerCosts
+
+    env = make_env(ENV, CV, planner_costs={}, goal_frame=True)
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(np.array([0.5, 0.0], np.float32))
+    wrapper = env
+    while not isinstance(wrapper, PlannerCosts):
+        wrapper = wrapper.env
+    sp = wrapper.env.observation_space
+    crafted = {k: np.zeros(s.shape, np.float32) for k, s in sp.spaces.items()}
+    crafted["robot"][:3] = [6.0, 0.0, 6.0]  # goal 6 m along +x
+    k, n, h, _ = wrapper.env.unwrapped.builder.shapes["forecast"]
+    crafted["pedestrians"][:4] = [1.5, 0.0, 0.0, 0.0]  # one standing pedestrian 1.5 m ahead
+    crafted["pedestrians_mask"][0] = 1.0
+    crafted["forecast"].reshape(k, n, h, 2)[0, 0] = [1.5, 0.0]
+    crafted["forecast_prob"].reshape(k, n)[0, 0] = 1.0
+    costs = wrapper._costs(crafted)["planner_costs"].reshape(2, -1)
+    risk, prox = costs
+    # index 0: stop; 1..16: 0.5 v_max at headings 0, 22.5, ... deg from the goal; 17..32: v_max
+    # contact + margin 0.7 m: 0.8 m to go, first predicted contact on the 0.1 s plan grid at
+    # 1.4 s (0.6 m/s) and 0.7 s (1.2 m/s): exp(-t / 1.5 s), halved
+    assert risk[0] == 0.0
+    assert risk[1] == pytest.approx(np.exp(-1.4 / 1.5) / 2, abs=1e-4)
+    assert risk[17] == pytest.approx(np.exp(-0.7 / 1.5) / 2, abs=1e-4)
+    assert risk[9] == 0.0 and risk[25] == 0.0  # walking away from it
+    assert prox[17] > prox[25] and costs.min() >= 0.0 and costs.max() <= 1.0

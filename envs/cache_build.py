@@ -15,11 +15,13 @@ in the day's time order. :func:`build_day_cache` has two schedules:
 
 For predictors whose output for a pedestrian depends only on its own history (cv, lm, ilm,
 lstm, wlstm) both give the same forecasts (bit-identical for the numpy predictors, tested; a
-torch model's float32 rounding may depend on the batch shape). The MIF draws particles and
-goals from one generator shared by the pedestrians of a predictor, so its draws depend on
-the schedule: the batched cache is a different, equally valid draw of the same filter
-(tested statistically), deterministic for a given day, track set, seed and ``concurrency``
-(all part of the cache key).
+torch model's float32 rounding may depend on the batch shape). A predictor with random
+draws that offers ``set_pedestrian_rng`` (the MIF) gets one stream per track,
+:func:`crowdnav_mif.predictors.mif.pedestrian_rng` of ``(spec.seed, day, track index)``,
+when the track joins: a pedestrian's forecasts then do not depend on the schedule or on
+which pedestrians share its batch (tested: one track alone equals the same track inside
+the day). Online, the MIF draws from one Generator shared by the pedestrians present,
+a different, equally valid draw of the same filter (tested in distribution).
 """
 
 from __future__ import annotations
@@ -81,6 +83,19 @@ def build_day_cache(
     return _assemble(day, spec, steps, peds, concat_frames(frames, spec))
 
 
+def per_pedestrian_streams(predictor: Predictor) -> bool:
+    """Whether the build gives ``predictor`` one random stream per track."""
+    return callable(getattr(predictor, "set_pedestrian_rng", None))
+
+
+def _own_stream(predictor: Predictor, day: DayReplay, spec: ForecastSpec, k: int) -> None:
+    """Track ``k`` joins: its own stream, if the predictor takes one."""
+    if per_pedestrian_streams(predictor):
+        from crowdnav_mif.predictors.mif import pedestrian_rng
+
+        predictor.set_pedestrian_rng(k, pedestrian_rng(spec.seed, day.day, k))
+
+
 def _run_stepwise(
     day: DayReplay, members: np.ndarray, predictor: Predictor, spec: ForecastSpec,
     concurrency: int, progress: Progress | None,
@@ -96,6 +111,7 @@ def _run_stepwise(
             predictor.update(np.zeros(0, np.int64), np.zeros((0, 2)))  # everybody left
         last = s
         while nxt < len(order) and start[order[nxt]] <= s:
+            _own_stream(predictor, day, spec, order[nxt])
             active.append(order[nxt])
             nxt += 1
         active = [k for k in active if end[k] > s]
@@ -130,7 +146,9 @@ def _run_batched(
     while joined or any(queues):
         q = queues[g % stride]
         while q and len(joined) < concurrency:
-            joined[q.popleft()] = g
+            k = q.popleft()
+            _own_stream(predictor, day, spec, k)
+            joined[k] = g
         if joined:
             ids = np.fromiter(joined, np.int64, len(joined))
             local = g - np.fromiter(joined.values(), np.int64, len(joined))

@@ -39,7 +39,7 @@ from crowdnav_mif.io import file_digest, stable_hash
 from crowdnav_mif.paths import cache_dir
 from crowdnav_mif.predictors import Predictor
 
-from .cache_build import BATCH_PEDS, build_day_cache
+from .cache_build import BATCH_PEDS, build_day_cache, per_pedestrian_streams
 from .crowd import DayReplay
 from .forecast_frame import ForecastFrame, ForecastSpec
 
@@ -121,8 +121,19 @@ def cache_key(
     """Hash of the data, the track set, the spec, the build schedule and the predictor key."""
     m = _members(day, members)
     sel = "all" if len(m) == len(day.tracks) else hashlib.sha256(m.tobytes()).hexdigest()
-    return stable_hash(CACHE_FORMAT, day_digest(day), sel, asdict(spec), BUILD,
+    return stable_hash(CACHE_FORMAT, day_digest(day), sel, asdict(spec), build_of(predictor),
                        predictor.cache_key())
+
+
+def build_of(predictor: Predictor) -> dict[str, Any]:
+    """The build schedule of ``predictor``'s caches, part of the key.
+
+    :data:`BUILD`, plus ``rng: per-pedestrian`` for a predictor that gets one random stream
+    per track (:func:`envs.cache_build.per_pedestrian_streams`).
+    """
+    if per_pedestrian_streams(predictor):
+        return {**BUILD, "rng": "per-pedestrian"}
+    return dict(BUILD)
 
 
 def cache_path(
@@ -184,7 +195,7 @@ def load_or_build(
             "format": CACHE_FORMAT, "key": cache_key(day, predictor, spec, members),
             "day": day.day, "split": split_tag(day, members, split), "n_tracks": len(m),
             "points": int(sum(day.tracks[k].n for k in m.tolist())), "spec": asdict(spec),
-            "build": {**BUILD, "seconds": round(time.perf_counter() - t0, 3),
+            "build": {**build_of(predictor), "seconds": round(time.perf_counter() - t0, 3),
                       "cpu_seconds": round(time.process_time() - c0, 3)},
             "predictor": predictor.cache_key(),
         }

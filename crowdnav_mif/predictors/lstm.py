@@ -52,6 +52,74 @@ def _rollout(
     return y.double().cpu().numpy()
 
 
+class FastRollout:
+    """The goal-free :class:`DisplacementLSTM` rollout as fused tensor ops (inference only).
+
+    The same function as ``net(history, lengths, steps)`` up to float32 rounding (tested),
+    without ``nn.LSTM``'s per-call overhead at each closed-loop step: the fed-back input
+    ``d / step_scale = W_o h + b_o`` is folded into the embedding (``e = relu(W_e W_o h +
+    W_e b_o + b_e)``), so a step is one small matrix product and one fused ``lstm_cell``; the
+    displacements of all steps are projected in one product at the end. The observed
+    window runs unpacked, one call per distinct length (usually one: the full window).
+    """
+
+    def __init__(self, net: DisplacementLSTM) -> None:
+        if net.goal_input:
+            raise ValueError("FastRollout is for the goal-free LSTM")
+        self.net = net
+        lin, lstm, out = net.embed[0], net.lstm, net.out
+        with torch.no_grad():
+            w_o, b_o = out.weight.detach(), out.bias.detach()
+            self.w_eo = (lin.weight.detach() @ w_o).T.contiguous()  # (H, E)
+            self.b_eo = lin.weight.detach() @ b_o + lin.bias.detach()  # (E,)
+            self.cell = tuple(getattr(lstm, f"{k}_l0").detach() for k in
+                              ("weight_ih", "weight_hh", "bias_ih", "bias_hh"))
+            self.w_o, self.b_o = w_o.T.contiguous() * net.step_scale, b_o * net.step_scale
+
+    def __call__(self, history: torch.Tensor, lengths: torch.Tensor, steps: int) -> torch.Tensor:
+        """Future positions (B, steps, 2) [m]; arguments as :meth:`DisplacementLSTM.forward`."""
+        net, b = self.net, history.shape[0]
+        disp = torch.diff(history, dim=1, prepend=history[:, :1])
+        n_in = torch.clamp(lengths - 1, min=1)
+        idx = torch.arange(history.shape[1], device=history.device)
+        start = (lengths > 1).long()
+        gather = torch.clamp(idx[None, :] + start[:, None], max=history.shape[1] - 1)
+        disp = torch.gather(disp, 1, gather[..., None].expand(-1, -1, 2))
+        x = net._inputs(disp, disp, None)
+        h = x.new_empty((b, net.hidden))
+        c = torch.empty_like(h)
+        for n in torch.unique(n_in).tolist():
+            rows = torch.nonzero(n_in == n).reshape(-1)
+            _, (h_n, c_n) = net.lstm(x[rows, :n])
+            h[rows], c[rows] = h_n[0], c_n[0]
+        rows = torch.arange(b, device=history.device)
+        hs = [h]
+        for _ in range(int(steps) - 1):
+            e = torch.relu(torch.addmm(self.b_eo, h, self.w_eo))
+            h, c = torch.lstm_cell(e, (h, c), *self.cell)
+            hs.append(h)
+        if int(steps) < 1:
+            return history.new_zeros((b, 0, 2))
+        d = torch.stack(hs, dim=1) @ self.w_o + self.b_o  # (B, steps, 2) [m]
+        return history[rows, lengths - 1][:, None] + torch.cumsum(d, dim=1)
+
+
+def _fast_rollout(
+    fast: FastRollout, observed: Sequence[np.ndarray], steps: int, window: int, device: str
+) -> np.ndarray:
+    """:func:`_rollout` through :class:`FastRollout` (goal-free LSTM)."""
+    hists = [np.asarray(h, np.float64).reshape(-1, 2)[-window:] for h in observed]
+    lens = np.array([len(h) for h in hists], np.int64)
+    if lens.min(initial=1) < 1:
+        raise ValueError("every observed history needs at least one point")
+    pad = np.zeros((len(hists), int(lens.max()), 2), np.float32)
+    for i, h in enumerate(hists):
+        pad[i, : len(h)] = h
+    with torch.inference_mode():
+        y = fast(torch.from_numpy(pad).to(device), torch.from_numpy(lens).to(device), steps)
+    return y.double().cpu().numpy()
+
+
 def _load(kind: str, weights: str | None, device: str) -> tuple[DisplacementLSTM, str]:
     net, meta = load_net(weights_path(weights or kind), kind, None, device)
     return net, meta["sha256"]
@@ -134,9 +202,13 @@ class LSTMPredictor(_LearnedPredictor):
     name = "lstm"
     kind = "lstm"
 
+    def __init__(self, **config: Any) -> None:
+        super().__init__(**config)
+        self._fast = FastRollout(self.net)
+
     def _predict(self, ids: np.ndarray, histories: list[np.ndarray], horizon: int) -> Prediction:
-        fut = _rollout(self.net, histories, horizon, None, int(self.config["window"]),
-                       self.config["device"])
+        fut = _fast_rollout(self._fast, histories, horizon, int(self.config["window"]),
+                            self.config["device"])
         return single_sample_prediction(ids, fut)
 
 

@@ -43,6 +43,7 @@ All randomness comes from the Generator passed to :meth:`reset`.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -77,11 +78,14 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
-              "early_forecast": "all"},
+              "early_forecast": "all", "backward_window": 0},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
-              "early_forecast": "kept"},
+              "early_forecast": "kept", "backward_window": 20},
 }
+#: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
+#: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window)
+VERSION: int = 2
 TIME_TO_GO = ("heuristic", "learned")
 GOAL_SAMPLING = ("uniform", "empirical")
 INTENTION_PRIOR = ("uniform", "empirical")
@@ -102,6 +106,16 @@ def make_motion_model(
             return WLSTMModel.from_dir(weights_dir, device=device)
         return WLSTMModel.pretrained(device=device)
     raise KeyError(f"unknown motion model '{name}' (available: ilm, wlstm)")
+
+
+def pedestrian_rng(seed: int, group: str, index: int) -> np.random.Generator:
+    """A pedestrian's own stream: ``SeedSequence((seed, crc32(group), index))``.
+
+    ``group`` names the batch-independent context (e.g. the day label of a cache build),
+    ``index`` the pedestrian within it (e.g. the track index of the day).
+    """
+    return np.random.default_rng(np.random.SeedSequence(
+        (int(seed), zlib.crc32(group.encode("utf-8")), int(index))))
 
 
 def log_normalise(logw: np.ndarray) -> np.ndarray:
@@ -187,6 +201,8 @@ class MIFPredictor(Predictor):
             counts = self.goal_stats.goals.counts.astype(np.float64)
             self.prior = (1 - share) * counts / counts.sum() + share / N_INTENTIONS
         self._state: dict[int, ParticleState] = {}
+        #: pedestrians' own random streams (:meth:`set_pedestrian_rng`); others use ``rng``
+        self._ped_rng: dict[int, np.random.Generator] = {}
         self._cache: tuple[tuple[int, int, bytes], Prediction] | None = None
         self._n_updates = 0
         #: motion-model rows of the last filter iteration / forecast (speed diagnostics)
@@ -232,6 +248,10 @@ class MIFPredictor(Predictor):
             # forecasts before a pedestrian's first filter iteration: "all" particles
             # (paper) | "kept" = only those of the prior's top-``nti`` intentions
             "early_forecast": None,
+            # [steps] WLSTM backward direction: at most this many nominal steps beyond the
+            # last needed output (an approximation, docs/mif.md "Bounded backward window");
+            # 0 = the whole nominal future to the goal (the exact model)
+            "backward_window": None,
         }
 
     @staticmethod
@@ -250,16 +270,15 @@ class MIFPredictor(Predictor):
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
         if not float(c["anchor_confidence"]) >= 0:
             raise ValueError(f"anchor_confidence must be >= 0, got {c['anchor_confidence']!r}")
-        for key in ("anchor_steps", "anchor_window"):
+        for key, low in (("anchor_steps", 0), ("anchor_window", 1), ("backward_window", 0)):
             v = c[key]
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (
-                    0 if key == "anchor_steps" else 1):
-                raise ValueError(f"{key} must be an integer >= "
-                                 f"{0 if key == 'anchor_steps' else 1}, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ValueError(f"{key} must be an integer >= {low}, got {v!r}")
 
     def cache_key(self) -> dict[str, Any]:
         """Name, config and the motion model's weight digests."""
         key = super().cache_key()
+        key["version"] = VERSION
         mk = getattr(self.motion, "cache_key", None)
         key["motion"] = mk() if callable(mk) else {"name": getattr(self.motion, "name", "?")}
         if self.goal_stats is not None:
@@ -277,11 +296,27 @@ class MIFPredictor(Predictor):
 
     def _on_reset(self) -> None:
         self._state.clear()
+        self._ped_rng.clear()
         self._cache = None
         self._n_updates = 0
 
     def _on_forget(self, pid: int) -> None:
         self._state.pop(pid, None)
+        self._ped_rng.pop(pid, None)
+
+    def set_pedestrian_rng(self, pid: int, rng: np.random.Generator) -> None:
+        """Draw pedestrian ``pid``'s goals, resampling and mutation from ``rng`` from now on.
+
+        Without it every pedestrian draws from the Generator of :meth:`reset` (online use),
+        so a pedestrian's draws depend on the others present. With a stream of its own
+        (e.g. from ``SeedSequence((seed, day, track))``, :func:`pedestrian_rng`) its
+        forecasts do not depend on which pedestrians share its batch: the offline cache
+        build. The stream is dropped when ``pid`` leaves (:meth:`reset` drops them all).
+        """
+        self._ped_rng[int(pid)] = rng
+
+    def _rng(self, pid: int) -> np.random.Generator:
+        return self._ped_rng.get(pid, self.rng)
 
     def _new_state(self) -> ParticleState:
         m = self.n_samples
@@ -327,7 +362,7 @@ class MIFPredictor(Predictor):
 
     def _rows(
         self, intention: np.ndarray, positions: np.ndarray, history: np.ndarray,
-        goals: list[np.ndarray], t_go: list[np.ndarray], k: int,
+        goals: list[np.ndarray], t_go: list[np.ndarray], k: int, rng: np.random.Generator,
     ) -> _Rows:
         """Deduplicate (intention, slot) rows (``k`` slots); append goals and times-to-go."""
         key = intention * k + (positions % k)
@@ -335,9 +370,9 @@ class MIFPredictor(Predictor):
         regions = uniq // k
         c, gs = self.config, self.goal_stats
         if c["goal_sampling"] == "empirical" and gs is not None:
-            g = gs.goals.sample(regions, self.rng)
+            g = gs.goals.sample(regions, rng)
         else:
-            g = sample_in_regions(regions, self.rng)
+            g = sample_in_regions(regions, rng)
         goals.append(g)
         if c["time_to_go"] == "learned" and gs is not None:
             t_go.append(gs.time_to_go.predict(history, g))
@@ -357,8 +392,12 @@ class MIFPredictor(Predictor):
         """
         g, t = np.concatenate(goals), np.concatenate(t_go)
         budget = int(self.config["max_row_steps"])
+        kw: dict[str, Any] = {"max_steps": steps}
+        window = int(self.config["backward_window"])
+        if window > 0 and getattr(self.motion, "supports_backward_window", False):
+            kw["backward_window"] = window
         if len(t) * int(t.max(initial=1)) <= budget:
-            out = np.asarray(self.motion.predict_future(observed, g, t, max_steps=steps))
+            out = np.asarray(self.motion.predict_future(observed, g, t, **kw))
         else:
             out = np.empty((len(t), steps, 2))
             chunks: list[list[int]] = [[]]
@@ -368,7 +407,7 @@ class MIFPredictor(Predictor):
                 chunks[-1].append(i)
             for idx in chunks:
                 out[idx] = self.motion.predict_future(
-                    [observed[i] for i in idx], g[idx], t[idx], max_steps=steps)
+                    [observed[i] for i in idx], g[idx], t[idx], **kw)
         if out.shape != (len(g), steps, 2) or not np.all(np.isfinite(out)):
             raise PredictorError(
                 f"motion model '{self.motion.name}' returned shape {out.shape} "
@@ -387,7 +426,8 @@ class MIFPredictor(Predictor):
         rows: list[_Rows] = []
         for pid in pids:
             past = self.history(pid)[:-t_f]
-            r = self._rows(self._state[pid].intention, positions, past, goals, t_go, k)
+            r = self._rows(self._state[pid].intention, positions, past, goals, t_go, k,
+                           self._rng(pid))
             observed += [past] * r.n
             rows.append(r)
         pred = self._call_model(observed, goals, t_go, t_f)
@@ -400,11 +440,13 @@ class MIFPredictor(Predictor):
                 raise PredictorError(f"filter errors of pedestrian {pid} are not finite "
                                      "(observed positions too large)")
             offset += r.n
-            self._step_particles(self._state[pid], err[r.inverse])
+            self._step_particles(self._state[pid], err[r.inverse], self._rng(pid))
 
-    def _step_particles(self, st: ParticleState, err: np.ndarray) -> None:
+    def _step_particles(
+        self, st: ParticleState, err: np.ndarray, rng: np.random.Generator
+    ) -> None:
         """Weight update, resampling, mutation and aggregation for one pedestrian."""
-        rng, m = self.rng, self.n_samples
+        m = self.n_samples
         w = log_normalise(-float(self.config["tau"]) * err)
         intention = st.intention[systematic_resample(w, rng)]
         p = float(self.config["p_mutation"])
@@ -468,7 +510,8 @@ class MIFPredictor(Predictor):
         for pid, h in zip(ids.tolist(), histories, strict=True):
             st = self._state[pid]
             s = self._selected(st)
-            r = self._rows(st.intention[s], s, h, goals, t_go, int(self.config["goal_slots"]))
+            r = self._rows(st.intention[s], s, h, goals, t_go, int(self.config["goal_slots"]),
+                           self._rng(pid))
             observed += [h] * r.n
             rows.append(r)
             sel.append(s)

@@ -148,9 +148,14 @@ class _FastStage:
 
     def future(
         self, hists: list[np.ndarray], hinv: np.ndarray, goals: np.ndarray, t_go: np.ndarray,
-        length: int,
+        length: int, window: int = 0,
     ) -> np.ndarray:
-        """Warped future (R, length, 2) [m] for rows with history ``hists[hinv[r]]``."""
+        """Warped future (R, length, 2) [m] for rows with history ``hists[hinv[r]]``.
+
+        ``window`` > 0 bounds the backward direction: it starts ``window`` nominal steps
+        after the last needed output (future step ``min(T_g, length)``) instead of at the
+        goal, from a zero state (an approximation of the full run; 0 = the whole future).
+        """
         h0, c0 = self._prefix_states(hists)
         sel = torch.from_numpy(hinv).to(self.device)
         state = (h0[:, sel].contiguous(), c0[:, sel].contiguous())
@@ -176,12 +181,15 @@ class _FastStage:
         # Backward: over the nominal future only, fed reversed within each row's T_g (input i
         # is future step T_g - i), in buckets of similar T_g so that little padding is
         # computed; future step j + 1 is the backward output at index T_g - 1 - j.
-        back_idx = np.clip(t_go[:, None] - 1 - np.arange(m)[None, :], 0, None)
-        for rows, n in length_buckets(t_go):
+        # With a window the run starts at future step s0 = min(T_g, n_fwd + window).
+        s0 = t_go if window <= 0 else np.minimum(t_go, n_fwd + int(window))
+        s0_f32 = torch.from_numpy(s0.astype(np.float32)).to(self.device)[:, None]
+        back_idx = np.clip(s0[:, None] - 1 - np.arange(m)[None, :], 0, None)
+        for rows, n in length_buckets(s0):
             r_idx = torch.from_numpy(rows).to(self.device)
             i = torch.arange(n, dtype=torch.float32, device=self.device)[None, :]
             t_b = t_f32[r_idx]
-            frac = torch.clamp((t_b - i) / t_b, min=0.0)[..., None]
+            frac = torch.clamp((s0_f32[r_idx] - i) / t_b, min=0.0)[..., None]
             out_b, _ = self.bwd(z_last[r_idx] + frac * z_dir[r_idx])
             flat = back_idx[rows] + n * np.arange(len(rows))[:, None]  # into (R_b * n, H)
             h_b = out_b.reshape(-1, out_b.shape[-1])[torch.from_numpy(flat.reshape(-1))]
@@ -233,6 +241,8 @@ class WLSTMModel:
     """
 
     name = "wlstm"
+    #: :meth:`predict_future` takes ``backward_window``
+    supports_backward_window = True
 
     def __init__(
         self, nets: Sequence[WarpLSTM], digests: Sequence[str] | None = None, device: str = "cpu"
@@ -294,6 +304,7 @@ class WLSTMModel:
         goals: np.ndarray,
         t_go: np.ndarray,
         max_steps: int | None = None,
+        backward_window: int = 0,
     ) -> np.ndarray:
         """Warped future positions; see :meth:`~.ilm.MotionModel.predict_future`.
 
@@ -302,6 +313,9 @@ class WLSTMModel:
             goals: (B, 2) goals [m].
             t_go: (B,) steps to the goal (clipped to >= 1).
             max_steps: output length L (default ``max(t_go)``).
+            backward_window: > 0: the backward direction runs over at most this many
+                nominal steps beyond the last output (:meth:`_FastStage.future`); 0: the
+                whole nominal future (the exact computation).
 
         Returns:
             (B, L, 2) float64 positions at t+1..t+L [m]; past ``t_go[b]`` held at step t_go.
@@ -322,7 +336,8 @@ class WLSTMModel:
                 rows = np.flatnonzero(stage == s)
                 used, hinv = np.unique(u_hist[rows], return_inverse=True)
                 out[rows] = self._fast[int(s)].future(
-                    [hists[i] for i in used], hinv.reshape(-1), u_goal[rows], u_tgo[rows], length
+                    [hists[i] for i in used], hinv.reshape(-1), u_goal[rows], u_tgo[rows], length,
+                    int(backward_window),
                 )
         return out[inv.reshape(-1)]
 

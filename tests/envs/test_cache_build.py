@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from crowdnav_mif.predictors import make_predictor
+from crowdnav_mif.predictors.mif import MIFPredictor
 from envs.cache_build import build_day_cache
 from envs.crowd import DayReplay
 from envs.forecast_frame import ForecastSpec
@@ -54,10 +55,15 @@ def test_bad_arguments(day):
         build_day_cache(day, make_predictor("cv"), ForecastSpec(), np.array([40]))
 
 
-def _mif_stats(day: DayReplay, schedule: str, seed: int) -> tuple[float, float]:
-    """Mean belief in the true intention and mean top-1 error at the last horizon point."""
+def _mif_stats(day: DayReplay, schedule: str, seed: int, shared: bool = False):
+    """Mean belief in the true intention and mean top-1 error at the last horizon point.
+
+    ``shared``: the MIF without per-pedestrian streams (one Generator for everybody, as
+    online), so the stepwise schedule is exactly the online replay of the day.
+    """
     spec = ForecastSpec(horizon=20, n_points=4, seed=seed)
-    a = build_day_cache(day, make_predictor("mif-ilm"), spec, schedule=schedule)
+    pred = SharedStreamMIF(motion_model="ilm") if shared else make_predictor("mif-ilm")
+    a = build_day_cache(day, pred, spec, schedule=schedule)
     j = np.searchsorted(a["offsets"], np.arange(len(a["ped"])), side="right") - 1
     step = a["step0"] + spec.stride * j
     intent = np.array([day.tracks[k].intention for k in a["ped"]])
@@ -71,11 +77,65 @@ def _mif_stats(day: DayReplay, schedule: str, seed: int) -> tuple[float, float]:
     return float(belief), float(np.mean(errs))
 
 
-def test_mif_batched_is_statistically_equal(day):
-    """Different random draws (one generator, another schedule), same filter: same numbers."""
+class SharedStreamMIF(MIFPredictor):
+    """The MIF as used online: every pedestrian draws from the one Generator of reset()."""
+
+    set_pedestrian_rng = None
+
+
+@pytest.fixture()
+def one_thread():
+    """One torch thread, as in the cache workers (two spin-wait on a loaded machine)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _assert_same(a: dict, b: dict, name: str) -> None:
+    """Equal caches: the filter exactly (beliefs, probabilities, labels); positions exactly
+    with the ILM and to float32 rounding with the WLSTM (its GEMMs see another batch)."""
+    assert a["step0"] == b["step0"]
+    for f in FIELDS:
+        if f == "traj" and name == "mif-wlstm":
+            np.testing.assert_allclose(a[f], b[f], rtol=0, atol=1e-5, err_msg=f)
+        else:
+            np.testing.assert_array_equal(a[f], b[f], err_msg=f)
+
+
+@pytest.mark.parametrize("name", ["mif-ilm", "mif-wlstm"])
+def test_mif_schedules_are_identical_with_per_pedestrian_streams(day, name, one_thread):
+    """Each track draws from its own stream: the schedule and the batch do not matter."""
+    small = DayReplay("T1", day.tracks[:6] if name == "mif-wlstm" else day.tracks[:16])
+    spec = ForecastSpec(horizon=20, n_points=4, seed=3)
+    ref = build_day_cache(small, make_predictor(name), spec, schedule="stepwise")
+    for concurrency in (64, 3):
+        out = build_day_cache(small, make_predictor(name), spec, schedule="batched",
+                              concurrency=concurrency)
+        _assert_same(out, ref, name)
+
+
+@pytest.mark.parametrize("name", ["mif-ilm", "mif-wlstm"])
+def test_one_track_alone_equals_the_same_track_in_the_day_batch(day, name, one_thread):
+    small = DayReplay("T1", day.tracks[:6])
+    spec = ForecastSpec(horizon=20, n_points=4, seed=5)
+    whole = build_day_cache(small, make_predictor(name), spec)
+    k = int(np.argmax([t.n for t in small.tracks]))  # the longest: most filter iterations
+    alone = build_day_cache(small, make_predictor(name), spec, members=np.array([k]))
+    rows = np.flatnonzero(whole["ped"] == k)
+    assert len(rows) == len(alone["ped"]) > 30
+    sub = {f: whole[f][rows] for f in ("traj", "prob", "label", "belief")}
+    _assert_same({**alone, "offsets": 0, "ped": 0}, {**sub, "step0": whole["step0"],
+                                                    "offsets": 0, "ped": 0}, name)
+
+
+def test_mif_offline_and_online_streams_are_statistically_equal(day):
+    """Per-track streams (offline) and one shared Generator (online): same filter numbers."""
     small = DayReplay("T1", day.tracks[:16])
-    ref = np.array([_mif_stats(small, "stepwise", s) for s in (0, 1)])
-    out = np.array([_mif_stats(small, "batched", s) for s in (0, 1)])
-    assert not np.array_equal(ref, out)  # really another stream
+    ref = np.array([_mif_stats(small, "stepwise", s, shared=True) for s in (0, 1, 2)])
+    out = np.array([_mif_stats(small, "batched", s) for s in (0, 1, 2)])
+    assert not np.array_equal(ref, out)  # really other streams
     np.testing.assert_allclose(out.mean(0), ref.mean(0), rtol=0.05)
     assert ref[:, 0].mean() > 3.0 / 34  # the filter learns: far above the uniform 1/34

@@ -97,3 +97,24 @@ def test_shipped_weights_load_by_name_with_cards():
     rng = np.random.default_rng(0)
     for name in ("lstm", "ilstm", "wlstm"):
         make_predictor(name).predict_offline(_histories(rng), 10, rng).validate()
+
+
+def test_fused_lstm_rollout_equals_the_module(weights):
+    from crowdnav_mif.predictors.lstm import FastRollout
+    from crowdnav_mif.predictors.nets import DisplacementLSTM
+
+    torch.manual_seed(0)
+    net = DisplacementLSTM().eval()
+    rng = np.random.default_rng(0)
+    hists = [np.cumsum(rng.normal(0.1, 0.05, (n, 2)), 0) + 5 for n in (1, 2, 5, 20, 20)]
+    pad = np.zeros((5, 20, 2), np.float32)
+    for i, h in enumerate(hists):
+        pad[i, : len(h)] = h
+    x, lens = torch.from_numpy(pad), torch.tensor([len(h) for h in hists])
+    with torch.inference_mode():
+        for steps in (1, 2, 30):
+            ref, out = net(x, lens, steps), FastRollout(net)(x, lens, steps)
+            assert out.shape == ref.shape == (5, steps, 2)
+            assert (out - ref).abs().max() < 1e-5
+    with pytest.raises(ValueError, match="goal-free"):
+        FastRollout(DisplacementLSTM(goal_input=True))

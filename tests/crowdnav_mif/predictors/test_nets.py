@@ -169,3 +169,42 @@ def test_length_buckets_cover_every_row_once_and_fit_it(seed):
     assert len(buckets) < 20  # ...with few calls
     (one_rows, one_len), = length_buckets(np.array([5]))
     assert one_rows.tolist() == [0] and one_len == 5
+
+
+def test_backward_window_is_the_plain_forward_over_the_truncated_nominal():
+    """A window W: the plain bidirectional net over ``x_{1:t}`` and the first
+    ``min(T_g, L + W)`` nominal steps (the nominal's speed still set by ``T_g``)."""
+    rng = np.random.default_rng(5)
+    model = WLSTMModel.untrained(seed=4, identity=False)
+    obs, goals, tgo = _rows(rng)
+    length, window = 20, 15
+    out = model.predict_future(obs, goals, tgo, length, backward_window=window)
+    stage = select_stage(np.array([len(h) for h in obs]), tgo)
+    for r in range(len(obs)):
+        n = min(int(tgo[r]), length)
+        s0 = min(int(tgo[r]), n + window)
+        nominal = nominal_trajectory(obs[r], goals[r], int(tgo[r]))[: len(obs[r]) + s0]
+        warped = model.warp(int(stage[r]), [nominal])[0]
+        np.testing.assert_allclose(out[r, :n], warped[len(obs[r]) : len(obs[r]) + n], atol=1e-4)
+    # a window reaching every goal is the exact model, to the bit
+    full = model.predict_future(obs, goals, tgo, length)
+    np.testing.assert_array_equal(
+        model.predict_future(obs, goals, tgo, length, backward_window=int(tgo.max())), full)
+    assert np.abs(out - full).max() > 1e-3  # a real truncation for the far goals
+
+
+def test_bounded_backward_window_against_the_full_future_on_a_fixed_track():
+    """Shipped weights, one walk 8-9 m from three goals, 2 s forecasts: the truncation
+    error shrinks as the window grows and vanishes once it reaches the goal. At the MIF's
+    20 steps it is 0.03-0.31 m on this track (the whole tuned MIF's validation accuracy
+    is unchanged: docs/mif.md, "Bounded backward window")."""
+    model = WLSTMModel.pretrained()
+    walk = np.array([2.0, 3.0]) + np.arange(40)[:, None] * np.array([0.1, 0.05])
+    goals = walk[-1] + np.array([[7.0, 4.0], [8.0, 0.0], [6.0, -5.0]])
+    tgo = np.array([70, 80, 90])
+    full = model.predict_future([walk] * 3, goals, tgo, 20)
+    gap = {w: np.linalg.norm(model.predict_future([walk] * 3, goals, tgo, 20,
+                                                  backward_window=w) - full, axis=-1).mean()
+           for w in (20, 40, 70)}
+    assert 0.05 < gap[20] < 0.5 and gap[40] < gap[20]
+    assert gap[70] == 0.0  # 20 + 70 >= every T_g: the exact model

@@ -2,7 +2,9 @@
 
 Speed: the filter state of 1 and of 10 real validation pedestrians is brought to a steady
 state (60 observed points), then one filter iteration (Algorithm 1 weight update, resampling,
-mutation: one batched motion-model call) and one 20-step forecast are timed, median over
+mutation: one batched motion-model call) and one 20-step forecast are timed (together: one
+online iteration, two updates and a forecast; ``iteration_vs_paper`` is its ratio to the
+paper algorithm's in the same run), median over
 ``--repeats`` taken interleaved across the variants (so the machine's drift hits all alike),
 as process CPU time (with one torch thread: the time on an idle core; the shared machine's
 load inflates wall time) and wall time; also the first iteration (all 340
@@ -120,6 +122,9 @@ def time_filters(model, kind: str, tracks, n: int, repeats: int, variants) -> li
         out.append({
             "model": kind, "peds": n, "slots": f"{v[0]}/{v[1]}",
             "algorithm": v[2] if len(v) > 2 else pred.config.get("algorithm"),
+            # one online iteration: one filter iteration (every second update) + one forecast
+            "iteration_cpu_ms": 1e3 * statistics.median(np.add(r["cf"], r["cp"])),
+            "iteration_wall_ms": 1e3 * statistics.median(np.add(r["tf"], r["tp"])),
             "filter_cpu_ms": 1e3 * statistics.median(r["cf"]),
             "forecast20_cpu_ms": 1e3 * statistics.median(r["cp"]),
             "filter_wall_ms": 1e3 * statistics.median(r["tf"]),
@@ -162,6 +167,19 @@ def accuracy(model, kind: str, tracks, seeds: int, variants=VARIANTS, tau=10.0) 
                 "seconds": run.seconds[name], "run_wall_s": wall, "windows": run.n_windows,
             })
     return out
+
+
+def add_paper_ratios(rows: list[dict]) -> None:
+    """Add ``iteration_vs_paper``: iteration CPU time over the paper algorithm's.
+
+    The paper row has the same model, pedestrians and slots, timed in the same run,
+    interleaved.
+    """
+    paper = {(r["model"], r["peds"], r["slots"]): r["iteration_cpu_ms"] for r in rows
+             if r.get("algorithm") == "paper"}
+    for r in rows:
+        base = paper.get((r["model"], r["peds"], r["slots"]))
+        r["iteration_vs_paper"] = round(r["iteration_cpu_ms"] / base, 2) if base else "n/a"
 
 
 def add_speedups(rows: list[dict]) -> None:
@@ -240,6 +258,7 @@ def main() -> None:
     from crowdnav_mif.io import markdown_table
 
     add_speedups(doc["speed"])
+    add_paper_ratios(doc["speed"])
     md = "## Speed\n\n" + (markdown_table(doc["speed"], ".2f") if doc["speed"] else "(skipped)")
     if doc["accuracy"]:
         md += "\n\n## Plain (340/340 slots) vs deduplicated, val split, mean ± sd over seeds\n\n"

@@ -558,14 +558,13 @@ class MIFPredictor(Predictor):
                 v = (h[-1] - h[-1 - j]) / j if j > 0 else np.zeros(2)
                 ref[i] = h[-1] + k[:, None] * v
         g = float(self.config["anchor_confidence"])
-        for i in range(len(histories)):
-            share = a
-            if g > 0:
-                b = beliefs[i]
-                top = int(np.argmax(b))
-                conf = float(b[[top - 1, top, (top + 1) % N_INTENTIONS]].sum())
-                share = a * min(conf, 1.0) ** g
-            positions[i] = ref[i] + share * (positions[i] - ref[i])
+        share = np.broadcast_to(a[None], (len(histories), *a.shape))
+        if g > 0 and len(histories):
+            b = np.stack(beliefs)
+            top = np.argmax(b, axis=1)[:, None] + np.array([-1, 0, 1])[None, :]
+            conf = np.take_along_axis(b, top % N_INTENTIONS, axis=1).sum(axis=1)
+            share = a[None] * (np.minimum(conf, 1.0) ** g)[:, None, None, None]
+        positions[:] = ref[:, None] + share * (positions - ref[:, None])
 
 
 register_predictor("mif-ilm")(MIFPredictor)

@@ -138,7 +138,10 @@ class _FastStage:
             for j, r in enumerate(parts):
                 pad[j, : len(r)] = r
             state = (torch.stack(starts_h)[None], torch.stack(starts_c)[None])
-            _, (hn, cn) = self._run(self.fwd, pad, lens, state)
+            if lens.min() == lens.max():  # the usual case (every history 2 points longer)
+                _, (hn, cn) = self.fwd(self._tensor(pad), state)
+            else:
+                _, (hn, cn) = self._run(self.fwd, pad, lens, state)
             for j, i in enumerate(todo):
                 h_out[:, i], c_out[:, i] = hn[:, j], cn[:, j]
                 self._prefix[hists[i].tobytes()] = (hn[0, j].clone(), cn[0, j].clone())

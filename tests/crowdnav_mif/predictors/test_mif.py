@@ -40,6 +40,42 @@ def test_registry_presets_and_config():
         make_predictor("mif-ilm", p_mutation=2.0)
 
 
+def test_backward_window_config_and_cache_key():
+    from crowdnav_mif.predictors.mif import VERSION
+    from crowdnav_mif.predictors.wlstm import WLSTMModel
+
+    wl = WLSTMModel.untrained(seed=0, identity=True)
+    tuned, paper = (make_predictor("mif-wlstm", motion=wl, algorithm=a) for a in ("tuned", "paper"))
+    assert tuned.config["backward_window"] == 20 and paper.config["backward_window"] == 0
+    assert tuned.cache_key()["version"] == VERSION
+    assert tuned.cache_key() != make_predictor("mif-wlstm", motion=wl,
+                                               backward_window=0).cache_key()
+    with pytest.raises(ValueError, match="backward_window must be an integer >= 0"):
+        make_predictor("mif-wlstm", motion=wl, backward_window=-1)
+    with pytest.raises(ValueError, match="unknown key 'backward_windw'"):
+        make_predictor("mif-wlstm", motion=wl, backward_windw=10)
+
+
+def test_pedestrian_streams_make_a_pedestrian_independent_of_the_others():
+    from crowdnav_mif.predictors.mif import pedestrian_rng
+
+    rng = np.random.default_rng(0)
+    walk = np.array([1.0, 1.0]) + np.cumsum(np.full((60, 2), 0.1), axis=0)
+    other = walk[::-1] + rng.normal(0, 0.01, walk.shape)
+    out = []
+    for peds in (1, 2):
+        p = make_predictor("mif-ilm")
+        p.reset(np.random.default_rng(peds))  # a different shared stream each time
+        p.set_pedestrian_rng(0, pedestrian_rng(7, "day", 0))
+        for t in range(60):
+            p.update(np.arange(peds), np.stack([walk[t], other[t]])[:peds])
+        out.append((p.particle_intentions(0), p.predict(20).positions[0]))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    p.update([1], other[:1])  # pedestrian 0 leaves: its stream goes with it
+    assert 0 not in p._ped_rng
+
+
 def test_filter_goal_slots_default_follows_the_motion_model():
     from crowdnav_mif.predictors.wlstm import WLSTMModel
 

@@ -139,3 +139,14 @@ def test_mif_offline_and_online_streams_are_statistically_equal(day):
     assert not np.array_equal(ref, out)  # really other streams
     np.testing.assert_allclose(out.mean(0), ref.mean(0), rtol=0.05)
     assert ref[:, 0].mean() > 3.0 / 34  # the filter learns: far above the uniform 1/34
+
+
+def test_the_cache_key_names_the_stream_scheme(day):
+    from envs.cache_store import build_of, cache_key
+
+    assert build_of(make_predictor("mif-ilm"))["rng"] == "per-pedestrian"
+    assert "rng" not in build_of(make_predictor("cv"))  # deterministic: keys unchanged
+    spec = ForecastSpec()
+    own, shared = make_predictor("mif-ilm"), SharedStreamMIF(motion_model="ilm")
+    assert own.cache_key() == shared.cache_key()
+    assert cache_key(day, own, spec) != cache_key(day, shared, spec)

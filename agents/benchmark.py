@@ -212,10 +212,10 @@ def _store(cache: Path | None, res: Mapping[str, Any]) -> None:
     """Write a finished cell atomically (temp file + ``os.replace``)."""
     if cache is None:
         return
-    path = cache / f"{cell_key(res['cell'])}.json"
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(res, default=str), encoding="utf-8")
-    os.replace(tmp, path)
+    from crowdnav_mif.io import atomic_write
+
+    with atomic_write(cache / f"{cell_key(res['cell'])}.json", "w") as fh:  # names it if full
+        fh.write(json.dumps(res, default=str))
 
 
 def run_cell_task(task: Mapping[str, Any]) -> dict[str, Any]:
@@ -458,7 +458,7 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
     (per cell), ``episodes.csv`` (per episode), ``results.json``, ``rates.png``,
     ``trajectories.png``.
     """
-    from crowdnav_mif.io import markdown_table, write_csv
+    from crowdnav_mif.io import atomic_write, markdown_table, write_csv
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -467,9 +467,9 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
              "cells_csv": out / "cells.csv", "episodes_csv": out / "episodes.csv",
              "json": out / "results.json"}
     same = check_same_episodes(results)
-    paths["markdown"].write_text(
-        markdown_table(markdown_rows(pooled)) + "\n\nAll cells of a density saw the same "
-        f"episodes (seeds, starts, goals): {'yes' if same else 'NO'}.\n", encoding="utf-8")
+    with atomic_write(paths["markdown"], "w") as fh:  # never half-written (a full disk)
+        fh.write(markdown_table(markdown_rows(pooled)) + "\n\nAll cells of a density saw the "
+                 f"same episodes (seeds, starts, goals): {'yes' if same else 'NO'}.\n")
     write_csv(paths["pooled_csv"], [
         {**r, "train_seeds": " ".join(map(str, r["train_seeds"])),
          "train_densities": " ".join(map(str, r["train_densities"])),
@@ -478,9 +478,10 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path) -> 
                                      "wall_s": res["wall_s"]} for res in results])
     write_csv(paths["episodes_csv"], [{**_cell_id(res), **rec} for res in results
                                        for rec in res["records"]])
-    paths["json"].write_text(json.dumps(
-        {"pooled": pooled, "cells": [{**_cell_id(r), **r["summary"]} for r in results],
-         "same_episodes": same}, indent=2, default=str) + "\n", encoding="utf-8")
+    with atomic_write(paths["json"], "w") as fh:
+        fh.write(json.dumps(
+            {"pooled": pooled, "cells": [{**_cell_id(r), **r["summary"]} for r in results],
+             "same_episodes": same}, indent=2, default=str) + "\n")
     from agents.plots import plot_rates, plot_trajectories
 
     paths["rates_plot"] = plot_rates(pooled, out / "rates.png")

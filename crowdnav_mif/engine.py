@@ -9,11 +9,14 @@ caller decides what to keep (the grids write every finished cell, then raise
 Engines:
 
 - ``local`` (default): :func:`crowdnav_mif.pool.map_unordered`, a spawn pool of ``workers``
-  processes that die with the parent (``workers=1``: in this process).
+  processes that die with the parent (``workers=1``: in this process). A worker killed
+  mid-grid (OOM, ``kill -9``) breaks the pool: the tasks not finished by then come back as
+  :class:`TaskFailure` (the finished ones are kept), so a rerun completes the grid.
 - ``ray``: one Ray task per item, each requesting the CPUs and GPUs of its
-  :class:`Resources`. Without an address (and no ``$RAY_ADDRESS``) a local Ray of
-  ``workers`` CPUs is started; with one (``auto``, ``HOST:6379``) the driver joins that
-  cluster. Either way ``ray.shutdown()``
+  :class:`Resources`; a task lost with its worker or node is a :class:`TaskFailure` (no
+  retry: the finished cells are kept and a rerun runs the lost ones). Without an address
+  (and no ``$RAY_ADDRESS``) a local Ray of ``workers`` CPUs is started; with one
+  (``auto``, ``HOST:6379``) the driver joins that cluster. Either way ``ray.shutdown()``
   runs in a ``finally``, after outstanding tasks are cancelled, on success, errors, Ctrl-C
   and SIGTERM. A Ray session that was already open (a notebook, a test fixture) is used
   and left open. Ray is an optional extra (``pip install 'crowdnav-mif[ray]'``), imported
@@ -258,12 +261,23 @@ def _local_tasks(fn: Callable[[Any], Any], items: Sequence[Any], workers: int,
         for i, item in enumerate(items):
             yield i, _indexed(guarded(fn, None, item), i, item)
         return
+    from concurrent.futures.process import BrokenProcessPool
+
     from crowdnav_mif.pool import map_unordered
 
     task = functools.partial(guarded, fn, context)
-    with contextlib.closing(map_unordered(task, list(items), workers)) as stream:
-        for i, out in stream:
-            yield i, _indexed(out, i, items[i])
+    seen: set[int] = set()
+    try:
+        with contextlib.closing(map_unordered(task, list(items), workers)) as stream:
+            for i, out in stream:
+                seen.add(i)
+                yield i, _indexed(out, i, items[i])
+    except BrokenProcessPool as exc:  # a worker was killed (OOM, kill -9): report, go on
+        error = f"BrokenProcessPool: a worker process died mid-grid ({exc}); run it again"
+        for i, item in enumerate(items):
+            if i not in seen:
+                yield i, TaskFailure(error=error, traceback="", host=socket.gethostname(),
+                                     index=i, item=item)
 
 
 def _indexed(out: Any, i: int, item: Any) -> Any:

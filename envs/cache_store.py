@@ -309,6 +309,9 @@ def write_atomic(path: Path, arrays: dict[str, Any], meta: dict[str, Any]) -> No
         meta["meta_sha256"] = meta_digest(meta)
         (tmp / "meta.json").write_text(json.dumps(meta, sort_keys=True))
         _replace_dir(tmp, path)
+    except OSError as exc:  # a full disk or a file over ulimit -f: name the cache
+        raise OSError(exc.errno, f"cannot write forecast cache {path}: {exc.strerror or exc}") \
+            from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -53,6 +53,7 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     p.add_argument("--overwrite", action="store_true",
                    help="replace a run already in the run folder (default: an error)")
+    add_trust_flag(p)  # for --resume from checkpoints you made before digests
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
     p.set_defaults(func=_train)

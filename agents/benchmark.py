@@ -268,10 +268,10 @@ def _store(cache: Path | None, res: Mapping[str, Any]) -> None:
     """Write a finished cell atomically (temp file + ``os.replace``)."""
     if cache is None:
         return
-    path = cache / f"{cell_key(res['cell'])}.json"
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(res, default=str), encoding="utf-8")
-    os.replace(tmp, path)
+    from crowdnav_mif.io import atomic_write
+
+    with atomic_write(cache / f"{cell_key(res['cell'])}.json", "w") as fh:  # names it if full
+        fh.write(json.dumps(res, default=str))
 
 
 def run_cell_task(task: Mapping[str, Any]) -> dict[str, Any]:

@@ -111,13 +111,16 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
     ``PPO + held`` for a policy trained on held forecasts (``held_forecast``: the forecast
     layout without its information).
     """
+    from crowdnav_mif.predictors import predictor_entry
+
+    entry = predictor_entry(observation)  # "none": no forecast; "oracle": the ground truth
     head = "PPO residual" if cfg.get("residual") else "PPO"
-    if cfg.get("held_forecast", False) and observation != "none":
+    if cfg.get("held_forecast", False) and entry.forecasts:
         observation = "held"
     rewards = cfg.get("env", {}).get("rewards", {})
     source = rewards.get("prediction_source", "observation")
-    tail = ", oracle reward" if source == "oracle" and observation != "oracle" else ""
-    if observation != "none" and "prediction_intrusion" in rewards \
+    tail = ", oracle reward" if source == "oracle" and not entry.ground_truth else ""
+    if entry.forecasts and "prediction_intrusion" in rewards \
             and float(rewards["prediction_intrusion"]) == 0.0:
         tail = ", no prediction reward"  # the reward ablation: the term set to 0 explicitly
     return f"{head} + {observation}{tail}"

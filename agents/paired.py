@@ -120,7 +120,9 @@ def missing_reference(records: Iterable[Mapping[str, Any]], reference: str) -> l
 
 
 def _p(p: float) -> str:
-    return "n/a" if math.isnan(p) else f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
+    if math.isnan(p):
+        return "n/a"
+    return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}" if p > 0 else "< 1e-300"  # underflow
 
 
 def paired_markdown_rows(paired: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:

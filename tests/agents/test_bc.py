@@ -238,3 +238,22 @@ def test_planner_costs_see_a_pedestrian_on_the_way_to_the_goal() -> None:
     assert risk[17] == pytest.approx(np.exp(-0.7 / 1.5) / 2, abs=1e-4)
     assert risk[9] == 0.0 and risk[25] == 0.0  # walking away from it
     assert prox[17] > prox[25] and costs.min() >= 0.0 and costs.max() <= 1.0
+
+
+def test_ci_sized_run_of_the_shipped_bc_setup(tmp_path) -> None:
+    from agents.artifact import load_model
+    from agents.config import load_agent_config
+    from agents.train import train
+
+    cfg = load_agent_config("ppo_bc_costs_cv", overrides={
+        "env": {"density": 1, "observation": {"forecast_mode": "online"}},
+        "features": {"type": "attention", "kwargs": {"hidden": 8, "heads": 2}},
+        "bc": {"episodes": 2, "dagger_rounds": 1, "dagger_episodes": 1, "epochs": 1,
+               "value_epochs": 1},
+        "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+        "train": {"total_timesteps": 64, "n_envs": 2, "progress_bar": False,
+                  "tensorboard": False, "checkpoint_freq": 0, "eval_freq": 0}})
+    res = train(cfg, out_dir=tmp_path, log=lambda m: None)
+    model, meta = load_model(res.final_model)
+    assert res.timesteps == 64 and meta["config"]["bc"]["episodes"] == 2
+    assert model.observation_space["planner_costs"].shape == (2 * 97,)

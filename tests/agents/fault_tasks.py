@@ -59,7 +59,7 @@ except OSError as exc:
 #: a child that runs a benchmark grid on a 2-node Ray cluster and removes one node
 #: mid-grid; prints one JSON line of what survived (tests/agents on PYTHONPATH)
 RAY_NODE_LOSS = """
-import json, sys
+import json, sys, time
 from pathlib import Path
 import ray
 from ray.cluster_utils import Cluster
@@ -69,10 +69,12 @@ from crowdnav_mif.engine import Engine, GridError
 from standin_env import STANDIN
 
 tmp = Path(sys.argv[1])
-cells = [baseline_cell(b, 1, 6, STANDIN, seed_start=s) for b in ("orca", "straight")
-         for s in (0, 6, 12)]
+cells = [baseline_cell(b, 1, 12, STANDIN, seed_start=s) for b in ("orca", "straight")
+         for s in (0, 12, 24)]
 undisturbed = run_grid(cells, workers=1, progress=False)
-cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+# the head runs no task; nodes A and B one each, so B is always busy while cells remain
+cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+cluster.add_node(num_cpus=1)
 node = cluster.add_node(num_cpus=1)
 ray.init(address=cluster.address, logging_level="error")
 cluster.wait_for_nodes()
@@ -80,8 +82,9 @@ store, removed = bench._store, []
 
 def store_then_lose_a_node(cache, res):
     store(cache, res)
-    if not removed:  # after the first finished cell, while others run on both nodes
+    if not removed:  # after the first finished cell, B inside a cell: its first or next
         removed.append(1)
+        time.sleep(2.0)
         cluster.remove_node(node, allow_graceful=False)
 
 bench._store = store_then_lose_a_node

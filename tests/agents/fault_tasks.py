@@ -69,22 +69,38 @@ from crowdnav_mif.engine import Engine, GridError
 from standin_env import STANDIN
 
 tmp = Path(sys.argv[1])
-cells = [baseline_cell(b, 1, 12, STANDIN, seed_start=s) for b in ("orca", "straight")
-         for s in (0, 12, 24)]
+cells = [baseline_cell(b, 1, 40, STANDIN, seed_start=s) for b in ("orca", "straight")
+         for s in (0, 40, 80)]
 undisturbed = run_grid(cells, workers=1, progress=False)
 # the head runs no task; nodes A and B one each, so B is always busy while cells remain
 cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
-cluster.add_node(num_cpus=1)
+first = cluster.add_node(num_cpus=1)
 node = cluster.add_node(num_cpus=1)
 ray.init(address=cluster.address, logging_level="error")
 cluster.wait_for_nodes()
+
+
+@ray.remote(num_cpus=1)
+def warm():  # a started worker on each node (reused by the cells): B starts at once
+    import os
+    import gymnasium as gym
+    import agents.benchmark  # noqa: F401
+    gym.make(STANDIN).close()
+    return os.getpid()
+
+
+from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy as On
+_, worker_b = ray.get([warm.options(scheduling_strategy=On(n.node_id, soft=False)).remote()
+                       for n in (first, node)])
 store, removed = bench._store, []
 
 def store_then_lose_a_node(cache, res):
     store(cache, res)
     if not removed:  # after the first finished cell, B inside a cell: its first or next
+        import os, signal
         removed.append(1)
-        time.sleep(2.0)
+        time.sleep(0.1)  # B, if it finished first, has taken its next cell
+        os.kill(worker_b, signal.SIGKILL)  # its worker, then the whole node
         cluster.remove_node(node, allow_graceful=False)
 
 bench._store = store_then_lose_a_node

@@ -131,8 +131,9 @@ def test_a_full_disk_during_a_results_write_names_it_then_a_rerun_completes(tmp_
 
 @pytest.mark.slow
 def test_a_lost_ray_node_loses_only_its_cells(tmp_path, standin_path):
-    """Two Ray nodes on this machine (``ray.cluster_utils.Cluster``); one is removed while
-    cells run. The lost cells are reported, the finished ones kept, and a rerun on the
+    """Two 1-CPU Ray nodes and a task-free head on this machine
+    (``ray.cluster_utils.Cluster``); node B's worker is SIGKILLed and B removed while it
+    runs a cell. The lost cells are reported, the finished ones kept, and a rerun on the
     remaining node completes the grid with the records of an undisturbed local run."""
     pytest.importorskip("ray")
     res = subprocess.run([sys.executable, "-c", fault_tasks.RAY_NODE_LOSS, str(tmp_path)],

@@ -3,7 +3,8 @@
 A cache folder ``cache_dir()/forecasts/<predictor>-<day>-<split>-<key>/`` holds the CSR
 arrays of :class:`DayCache` as ``.npy`` files and ``meta.json``. The key hashes the day's
 tracks, the forecasted track set (a split's members), the forecast spec, the build schedule
-and ``predictor.cache_key()`` (name, config, weight digests): any change gives a new folder.
+and ``predictor_cache_key(predictor)`` (name, config, weight digests, a plug-in's
+identity): any change gives a new folder.
 
 Verified, not trusted: ``meta.json`` records each array file's SHA-256, shape and dtype. On
 load (once per day and process) the files are hashed and checked against it, and the
@@ -37,7 +38,7 @@ import numpy as np
 from crowdnav_mif.forum import N_INTENTIONS
 from crowdnav_mif.io import file_digest, stable_hash
 from crowdnav_mif.paths import cache_dir
-from crowdnav_mif.predictors import Predictor
+from crowdnav_mif.predictors import Predictor, predictor_cache_key
 
 from .cache_build import BATCH_PEDS, build_day_cache, per_pedestrian_streams
 from .crowd import DayReplay
@@ -122,7 +123,7 @@ def cache_key(
     m = _members(day, members)
     sel = "all" if len(m) == len(day.tracks) else hashlib.sha256(m.tobytes()).hexdigest()
     return stable_hash(CACHE_FORMAT, day_digest(day), sel, asdict(spec), build_of(predictor),
-                       predictor.cache_key())
+                       predictor_cache_key(predictor))
 
 
 def build_of(predictor: Predictor) -> dict[str, Any]:
@@ -168,7 +169,7 @@ def load_or_build(
 
     Args:
         day: the day's tracks.
-        predictor: the predictor (its ``cache_key()`` is part of the key).
+        predictor: the predictor (its ``predictor_cache_key`` is part of the key).
         spec: the forecast spec.
         members: track indices of the day to forecast (a split's members; default all).
         split: the split's name, for the folder label and messages.
@@ -197,7 +198,7 @@ def load_or_build(
             "points": int(sum(day.tracks[k].n for k in m.tolist())), "spec": asdict(spec),
             "build": {**build_of(predictor), "seconds": round(time.perf_counter() - t0, 3),
                       "cpu_seconds": round(time.process_time() - c0, 3)},
-            "predictor": predictor.cache_key(),
+            "predictor": predictor_cache_key(predictor),
         }
         write_atomic(path, arrays, meta)
     cache, problem = verify(path)

@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "compare", help="paired statistics of a benchmark run's rows against a reference row",
         description="Compare every row of a benchmark run with a reference row on the episodes "
         "both ran: episodes only this row / only the reference solved, McNemar's exact p and "
-        "the success difference with a 95%% paired bootstrap interval. EPISODES is a run's "
+        "the success difference with a 95% paired bootstrap interval. EPISODES is a run's "
         "episodes.csv.gz (or an older episodes.csv), or the run's folder.",
     )
     p.add_argument("episodes", metavar="EPISODES", help="episodes.csv[.gz] or a run folder")

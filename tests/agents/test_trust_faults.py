@@ -54,7 +54,14 @@ def _bench_args(out: Path, *extra: str) -> list[str]:
 
 
 def _outputs(out: Path) -> dict[str, str]:
-    return {n: (out / n).read_text() for n in ("episodes.csv", "results.json", "results.md")}
+    from crowdnav_mif.io import open_text
+
+    names = ("episodes.csv.gz", "results.json", "results.md")
+    out_text = {}
+    for n in names:
+        with open_text(out / n) as fh:
+            out_text[n] = fh.read()
+    return out_text
 
 
 def test_sigkill_mid_benchmark_then_rerun_equals_an_undisturbed_run(tmp_path, standin_path):

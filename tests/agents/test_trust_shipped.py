@@ -1,7 +1,7 @@
 """The shipped policies, loaded pickle-free, reproduce their published rows bit for bit.
 
 Each shipped zip's network is byte-identical to the best checkpoint of one run of the 2M-step
-table (``results/benchmark/ppo2m/episodes.csv``, 500 held-out x3 episodes): its first five
+table (``results/benchmark/ppo2m/episodes.csv.gz``, 500 held-out x3 episodes): its first five
 episodes must come out equal in every field (the collision-attribution inputs
 ``contact_*`` to 1e-12: one published value differs in its last bit under SB3's own loader
 too). ``ppo_residual_cv`` is the 1M-step pilot's,
@@ -12,16 +12,16 @@ forecast cache of the test split (minutes per day to build): marked slow.
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
 import pytest
 
 from agents.evaluate import evaluate_model
+from crowdnav_mif.io import read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
-PUBLISHED = ROOT / "results" / "benchmark" / "ppo2m" / "episodes.csv"
+PUBLISHED = ROOT / "results" / "benchmark" / "ppo2m" / "episodes.csv.gz"
 #: shipped policy -> the run whose best checkpoint it is (docs/agents.md, "Shipped policies")
 SOURCE = {"ppo_none": "ppo_none-d3-s0", "ppo_cv": "ppo_cv-d3-s2",
           "ppo_oracle": "ppo_oracle-d3-s0", "ppo_oracle_reward": "ppo_oracle_reward-d3-s2",
@@ -33,8 +33,7 @@ N = 5
 
 def _published(run: str) -> list[dict[str, str]]:
     model = f"results/training/{run}/best/best_model.zip"
-    with PUBLISHED.open() as fh:
-        rows = [r for r in csv.DictReader(fh) if r["model"] == model and r["density"] == "3"]
+    rows = [r for r in read_csv(PUBLISHED) if r["model"] == model and r["density"] == "3"]
     return sorted((r for r in rows if int(r["seed"]) < N), key=lambda r: int(r["seed"]))
 
 

@@ -148,5 +148,7 @@ def test_the_cache_key_names_the_stream_scheme(day):
     assert "rng" not in build_of(make_predictor("cv"))  # deterministic: keys unchanged
     spec = ForecastSpec()
     own, shared = make_predictor("mif-ilm"), SharedStreamMIF(motion_model="ilm")
-    assert own.cache_key() == shared.cache_key()
+    # the test subclass is a plug-in (it carries its identity); apart from that, one model
+    plain = {k: v for k, v in shared.cache_key().items() if k != "identity"}
+    assert own.cache_key() == plain and "rng" not in build_of(shared)
     assert cache_key(day, own, spec) != cache_key(day, shared, spec)

@@ -11,9 +11,8 @@ import numpy as np
 from gymnasium import spaces
 
 from crowdnav_mif import forum
-from crowdnav_mif.config import ConfigError, merge_config
-from crowdnav_mif.data.splits import BLOCK_S, TEST_EVERY
-from crowdnav_mif.data.types import DT
+from crowdnav_mif.config import ConfigError
+from crowdnav_mif.schema import defaults, validate
 
 from .attribution import NO_CONTACT, collision_info
 from .crowd import EpisodeCrowd, ReplayCrowd
@@ -22,18 +21,15 @@ from .forecast_cache import ForecastFrame, ForecastSpec, OracleSource
 from .observations import ObsContext, ObservationBuilder
 from .reactive import (
     ReactivePedestrians,
-    default_reactive_config,
     reactive_forecasts,
-    validate_pedestrians,
 )
 from .rewards import (
     StepOutcome,
-    check_reward_config,
     compute_rewards,
-    default_reward_config,
     forecast_intrusion,
     prediction_intrusion,
 )
+from .schema import EnvConfig
 from .world import PedMotion, World
 
 _FAR = 1.0e6  # [m] stand-in position of absent pedestrians in distance computations
@@ -66,14 +62,6 @@ class Scene:
     ped_ids: np.ndarray
     action_type: str
     time: float
-
-
-#: the env's synthetic crowd, calibrated to the 13 real days
-#: (scripts/experiments/calibrate_synthetic.py):
-#: arrivals 0.07/s (the library default 0.6/s gives ~6 present, the real days ~0.8) and
-#: preferred speeds N(1.45, 0.4) in [0.5, 2.1] m/s (real per-track medians 0.78-1.78 m/s)
-SYNTHETIC_CROWD: dict[str, Any] = {"arrival_rate": 0.07, "speed_mean": 1.45, "speed_std": 0.4,
-                                   "speed_range": [0.5, 2.1]}
 
 
 class CrowdNavForumEnv(gym.Env):
@@ -159,9 +147,7 @@ class CrowdNavForumEnv(gym.Env):
         crowd: str | ReplayCrowd = "replay",
         render_mode: str | None = None,
     ) -> None:
-        self.config = merge_config(self.default_config(), config, where="env config")
-        validate_config(self.config)
-        validate_pedestrians(self.config)
+        self.config = validate_config(config)  # envs.schema.EnvConfig, as a plain dict
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
@@ -188,7 +174,6 @@ class CrowdNavForumEnv(gym.Env):
             self.forecaster = reactive_forecasts(self.forecaster, self.reactive)
         # rewards.prediction_source "oracle": the reward reads the true futures whatever the
         # observation holds (the control that separates the reward's effect from the obs')
-        check_reward_config(c["rewards"])
         self._reward_oracle = (OracleSource(self.spec_f)
                                if c["rewards"]["prediction_source"] == "oracle" else None)
         self.observation_space = self.builder.space
@@ -202,50 +187,8 @@ class CrowdNavForumEnv(gym.Env):
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
-        """Default config (units in comments)."""
-        return {
-            "data": None,  # Edinburgh data directory (None: $CROWDNAV_MIF_DATA)
-            "days": None,  # day labels to replay, e.g. ["24Aug"] (None: all found)
-            "split": "train",  # "train" | "test" | "all": disjoint pedestrians
-            "split_mode": "by-time",  # "by-time" (blocks of each day) | "by-day"
-            "split_block_s": BLOCK_S,  # [s] block length of the by-time split (120 s)
-            "split_test_every": TEST_EVERY,  # every n-th block is test (by-time; 5)
-            "test_days": None,  # by-day: the test days (None: every 5th day)
-            "density": 1,  # overlaid time windows (x1, x2, x3, ...)
-            "min_peds": 1,  # pedestrians present at the start of each window
-            # generate_day args; config calibrated to the real days (docs/synthetic.md,
-            # "Calibration"): ~0.8 present per frame, per-track median speed 0.85-1.83 m/s
-            "synthetic": {"seed": 0, "duration_s": 3600.0, "config": dict(SYNTHETIC_CROWD)},
-            "dt": DT,  # [s] physics step (the data's)
-            "frame_skip": 2,  # physics steps per action
-            "action_type": "holonomic",  # "holonomic" (vx, vy) | "unicycle" (v, w)
-            "v_max": 1.2,  # [m/s]
-            "w_max": 2.0,  # [rad/s] unicycle turn-rate limit
-            "robot_radius": 0.3,  # [m]
-            "ped_radius": 0.3,  # [m]
-            "goal_tolerance": 0.3,  # [m] success radius around the goal
-            "min_goal_distance": 8.0,  # [m] start-goal distance
-            "spawn_clearance": 1.0,  # [m] surface gap to pedestrians at start and goal
-            "time_limit_factor": 2.0,  # x straight-line time at v_max
-            "min_time_limit": 30.0,  # [s]
-            "observation": {
-                "modules": ["robot", "pedestrians", "forecast"],
-                "k_nearest": 6,  # pedestrian slots
-                "predictor": "cv",  # "none" | "cv" | "oracle" | "mif-ilm" | "mif-wlstm" | ...
-                "predictor_config": {},  # kwargs of make_predictor
-                "horizon_s": 4.0,  # [s] forecast horizon
-                "n_points": 8,  # horizon points H
-                "top_n": 3,  # intention trajectories N per pedestrian
-                # ask an intention predictor (MIF: nti) for at least top_n intentions, so the
-                # N slots are N distinct intentions; False: the predictor's own nti
-                "distinct_intentions": True,
-                "forecast_mode": "auto",  # "auto" (cached on replay) | "cached" | "online"
-                "forecast_seed": 0,  # rng seed of the cached predictor run
-            },
-            "rewards": default_reward_config(),
-            "pedestrians": "replay",  # "replay" (as recorded) | "reactive" (yield to the robot)
-            "reactive": default_reactive_config(),  # avoidance parameters (envs/reactive.py)
-        }
+        """The default config: :class:`envs.schema.EnvConfig` (units, ranges) as a dict."""
+        return defaults(EnvConfig)
 
     # --- Gymnasium API --------------------------------------------------------------------
 
@@ -349,9 +292,8 @@ class CrowdNavForumEnv(gym.Env):
 
     def set_density(self, density: int) -> None:
         """Overlay ``density`` time windows from the next ``reset`` on (a curriculum's knob)."""
-        if isinstance(density, bool) or not isinstance(density, int | np.integer) or density < 1:
-            raise ConfigError(f"density must be an integer >= 1, got {density!r}")
-        self.config["density"] = int(density)
+        self.config["density"] = validate(EnvConfig, {**self.config, "density": density},
+                                          where="set_density")["density"]
 
     # --- planner access -------------------------------------------------------------------
 

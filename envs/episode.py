@@ -10,164 +10,23 @@ import numpy as np
 
 from crowdnav_mif.config import ConfigError
 from crowdnav_mif.data.types import Track
+from crowdnav_mif.schema import validate
 
 from .crowd import ReplayCrowd, SplitSpec
 from .forecast_cache import CachedSource, ForecastSpec, OnlineSource, OracleSource
-from .rewards import default_reward_config
+from .schema import EnvConfig
 
-_CHOICES = {
-    "split": ("train", "test", "all"),
-    "split_mode": ("by-time", "by-day"),
-    "action_type": ("holonomic", "unicycle"),
-}
-_FORECAST_MODES = ("auto", "cached", "online")
 _DATA_MEMO: dict[tuple[str, tuple[str, ...] | None], list[Track]] = {}
 _SYNTH_MEMO: dict[str, list[Track]] = {}
 
-#: real-valued keys: (low, high, low is allowed, why the high bound). Dotted keys are nested.
-_REALS: dict[str, tuple[float, float, bool, str]] = {
-    "dt": (0.0, 1.0, False, "[s]; the data's step is 0.1 s"),
-    "v_max": (0.0, 10.0, False, "[m/s]"),
-    "w_max": (0.0, 20.0, False, "[rad/s]"),
-    "robot_radius": (0.0, 2.0, False, "[m]; the forum is 15.8 m x 11.9 m"),
-    "ped_radius": (0.0, 2.0, False, "[m]"),
-    "goal_tolerance": (0.0, 5.0, False, "[m]"),
-    "min_goal_distance": (0.0, 19.0, True, "[m]; the floor's diagonal is 19.8 m"),
-    "spawn_clearance": (0.0, 10.0, True, "[m]"),
-    "time_limit_factor": (0.0, 100.0, False, "x straight-line time"),
-    "min_time_limit": (0.0, 3600.0, True, "[s]"),
-    "split_block_s": (0.0, 86400.0, False, "[s]; one day"),
-    "synthetic.duration_s": (0.0, 86400.0, False, "[s]; one day"),
-    "observation.horizon_s": (0.0, 60.0, False, "[s]"),
-    "rewards.discomfort_distance": (0.0, 5.0, True, "[m]"),
-    "rewards.progress_gamma": (0.0, 1.0, True, "a discount factor"),
-    "rewards.forecast_decay": (0.0, 1.0, True, "a factor per horizon point"),
-}
-#: reward weights: any finite value up to this magnitude
-_MAX_WEIGHT = 1.0e6
-#: integer keys: (low, high, why the high bound)
-_INTS: dict[str, tuple[int, int, str]] = {
-    "density": (1, 50, "overlaid windows"),
-    "min_peds": (0, 1000, "pedestrians"),
-    "frame_skip": (1, 100, "physics steps per action"),
-    "split_test_every": (1, 1000, "blocks"),
-    "synthetic.seed": (0, 2**63 - 1, "a seed"),
-    "observation.k_nearest": (1, 100, "pedestrian slots"),
-    "observation.n_points": (1, 100, "horizon points"),
-    "observation.top_n": (1, 34, "there are 34 intentions"),
-    "observation.forecast_seed": (0, 2**63 - 1, "a seed"),
-}
-#: the longest episode accepted [physics steps]: arrays of (steps, pedestrians) are allocated
-MAX_EPISODE_STEPS = 100_000
-_FLOOR_DIAGONAL_M = 19.8
+def validate_config(c: dict[str, Any]) -> dict[str, Any]:
+    """``c`` (partial or full) validated into :class:`envs.schema.EnvConfig`; the full dict.
 
-
-def _get(c: dict[str, Any], key: str) -> Any:
-    node: Any = c
-    for part in key.split("."):
-        node = node[part]
-    return node
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
-
-def check_real(key: str, v: Any, lo: float, hi: float, lo_ok: bool = False,
-               why: str = "", where: str = "env config") -> float:
-    """``v`` as a float if it is a finite number in range; else ConfigError naming ``key``."""
-    if not _is_number(v):
-        raise ConfigError(f"{where} '{key}' must be a number, got {v!r} ({type(v).__name__})")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ConfigError(f"{where} '{key}' must be finite, got {x!r}")
-    if x < lo or (x == lo and not lo_ok):
-        raise ConfigError(f"{where} '{key}' must be {'>=' if lo_ok else '>'} {lo:g}, got {x!r}")
-    if x > hi:
-        raise ConfigError(f"{where} '{key}' must be <= {hi:g} ({why}), got {x!r}")
-    return x
-
-
-def check_int(key: str, v: Any, lo: int, hi: int, why: str = "",
-              where: str = "env config") -> int:
-    """``v`` if it is an integer in ``[lo, hi]``; else ConfigError naming ``key``."""
-    if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
-        raise ConfigError(f"{where} '{key}' must be an integer >= {lo}, got {v!r}")
-    if v < lo:
-        raise ConfigError(f"{where} '{key}' must be an integer >= {lo}, got {v!r}")
-    if v > hi:
-        raise ConfigError(f"{where} '{key}' must be an integer <= {hi} ({why}), got {v!r}")
-    return int(v)
-
-
-def _check_labels(key: str, v: Any) -> None:
-    """None or a list of day labels; a bare string would be read letter by letter."""
-    if v is None:
-        return
-    if isinstance(v, str):
-        raise ConfigError(f"env config '{key}' must be a list of day labels such as "
-                          f"[{v!r}], not the string {v!r}")
-    if not isinstance(v, (list, tuple)) or not v or not all(
-            isinstance(d, str) and d.strip() for d in v):
-        raise ConfigError(f"env config '{key}' must be a non-empty list of day labels, "
-                          f"got {v!r}")
-
-
-def validate_config(c: dict[str, Any]) -> None:
-    """Check values (keys are checked by ``merge_config``); errors name the key.
-
-    Every numeric key must be a finite number in its range (:data:`_REALS`, :data:`_INTS`,
-    reward weights up to :data:`_MAX_WEIGHT` in magnitude), and the episode the time limit
-    implies must fit :data:`MAX_EPISODE_STEPS`: all before anything is allocated.
+    Unknown keys, bad values (each numeric key a finite number in its range) and a time limit
+    whose episode exceeds :data:`envs.schema.MAX_EPISODE_STEPS` raise ConfigError naming the
+    key, all before anything is allocated.
     """
-    for key, allowed in _CHOICES.items():
-        if c[key] not in allowed:
-            raise ConfigError(f"env config '{key}' must be one of {allowed}, got {c[key]!r}")
-    for key, (lo, hi, lo_ok, why) in _REALS.items():
-        check_real(key, _get(c, key), lo, hi, lo_ok, why)
-    for key, (lo, hi, why) in _INTS.items():
-        check_int(key, _get(c, key), lo, hi, why)
-    numeric = {k for k, v in default_reward_config().items() if _is_number(v)}
-    for key, w in c["rewards"].items():  # other reward keys (names) are the rewards' own
-        if key in numeric and f"rewards.{key}" not in _REALS:
-            check_real(f"rewards.{key}", w, -_MAX_WEIGHT, _MAX_WEIGHT, True, "a weight")
-    if c["data"] is not None and not isinstance(c["data"], (str, os.PathLike)):
-        raise ConfigError(f"env config 'data' must be a directory path, got {c['data']!r}")
-    _check_labels("days", c["days"])
-    _check_labels("test_days", c["test_days"])
-    for key in ("synthetic.config", "observation.predictor_config"):
-        if not isinstance(_get(c, key), dict):
-            raise ConfigError(f"env config '{key}' must be a mapping, got {_get(c, key)!r}")
-    _check_episode_length(c)
-    o = c["observation"]
-    if o["forecast_mode"] not in _FORECAST_MODES:
-        raise ConfigError(
-            f"env config 'observation.forecast_mode' must be one of {_FORECAST_MODES}, "
-            f"got {o['forecast_mode']!r}"
-        )
-    if not isinstance(o["distinct_intentions"], bool):
-        raise ConfigError("env config 'observation.distinct_intentions' must be true or false, "
-                          f"got {o['distinct_intentions']!r}")
-    if not isinstance(o["predictor"], str):
-        raise ConfigError("env config 'observation.predictor' must be a predictor name")
-    if not (isinstance(o["modules"], (list, tuple))
-            and all(isinstance(m, str) for m in o["modules"])):
-        raise ConfigError(f"env config 'observation.modules' must be a list of module names, "
-                          f"got {o['modules']!r}")
-
-
-def _check_episode_length(c: dict[str, Any]) -> None:
-    """The longest time limit (floor diagonal at v_max) in physics steps must be bounded."""
-    dt_action = float(c["dt"]) * int(c["frame_skip"])
-    limit = max(float(c["min_time_limit"]),
-                float(c["time_limit_factor"]) * _FLOOR_DIAGONAL_M / float(c["v_max"]))
-    steps = math.ceil(limit / dt_action) * int(c["frame_skip"])
-    if steps > MAX_EPISODE_STEPS:
-        raise ConfigError(
-            f"env config: a time limit of {limit:g} s at dt {float(c['dt']):g} s is {steps} "
-            f"physics steps, more than {MAX_EPISODE_STEPS}; lower 'time_limit_factor' or "
-            "'min_time_limit', or raise 'v_max' or 'dt'"
-        )
+    return validate(EnvConfig, c, where="env config")
 
 
 def make_crowd(c: dict[str, Any], kind: str) -> ReplayCrowd:

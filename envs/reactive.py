@@ -38,41 +38,21 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_mif.config import ConfigError
 from crowdnav_mif.predictors import Predictor
+from crowdnav_mif.schema import defaults
 
 from .crowd import EpisodeCrowd
 from .forecast_cache import CachedSource, ForecastFrame, ForecastSpec, run_predictor, summarise
+from .schema import ReactiveConfig
 from .world import PedMotion
 
-PEDESTRIAN_MODES = ("replay", "reactive")
 _SAME_VELOCITY = 1e-4  # [m/s] ORCA output this close to the preferred velocity = unchanged
 _MAX_NEIGHBORS = 1  # the robot is each pedestrian's only neighbour
-_MAY_BE_ZERO = ("safety_margin", "pass_angle")
 
 
 def default_reactive_config() -> dict[str, float]:
-    """Parameters of the reactive pedestrians (units in comments)."""
-    return {
-        "time_horizon": 2.0,  # [s] ORCA: how far ahead a pedestrian avoids the robot
-        "neighbor_dist": 4.0,  # [m] centre distance within which a pedestrian reacts
-        "max_speed": 1.8,  # [m/s] speed cap while avoiding or catching up (>= recorded speed)
-        "safety_margin": 0.1,  # [m] added to the robot's radius in the pedestrians' ORCA
-        "pass_angle": 20.0,  # [deg] turn of the preferred velocity away from the robot
-    }
-
-
-def validate_pedestrians(c: dict[str, Any]) -> None:
-    """Check ``pedestrians`` and ``reactive`` of an env config; errors name the key."""
-    if c["pedestrians"] not in PEDESTRIAN_MODES:
-        raise ConfigError(
-            f"env config 'pedestrians' must be one of {PEDESTRIAN_MODES}, "
-            f"got {c['pedestrians']!r}"
-        )
-    for key, value in c["reactive"].items():
-        ok = isinstance(value, (int, float)) and math.isfinite(value)
-        if not (ok and (value > 0 or (key in _MAY_BE_ZERO and value >= 0))):
-            raise ConfigError(f"env config 'reactive.{key}' must be a number > 0, got {value!r}")
+    """Parameters of the reactive pedestrians (:class:`envs.schema.ReactiveConfig`)."""
+    return defaults(ReactiveConfig)
 
 
 class ReactivePedestrians:

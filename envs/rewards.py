@@ -27,6 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from crowdnav_mif.schema import defaults
+
+from .schema import RewardConfig
+
 
 @dataclass
 class StepOutcome:
@@ -50,22 +54,8 @@ class StepOutcome:
 
 
 def default_reward_config() -> dict[str, Any]:
-    """Default weights and parameters."""
-    return {
-        "success": 10.0,
-        "collision": -20.0,
-        "discomfort": -10.0,  # per m s of intrusion
-        "progress": 1.0,  # per m toward the goal
-        "forecast_intrusion": 0.0,  # per m of forecast overlap (0: off)
-        "prediction_intrusion": 0.0,  # x the worst 2^-(k+1) forecast intrusion (0: off)
-        "wall": -0.1,
-        "discomfort_distance": 0.25,  # [m] gap below which a pedestrian is intruded
-        "progress_gamma": 1.0,  # gamma of the potential-based progress term
-        "forecast_decay": 0.8,  # per horizon point, weight of later forecast points
-        # forecasts of the prediction_intrusion term: "observation" (the configured
-        # predictor's) | "oracle" (the replay's true future, whatever the observation holds)
-        "prediction_source": "observation",
-    }
+    """Default weights and parameters (:class:`envs.schema.RewardConfig`)."""
+    return defaults(RewardConfig)
 
 
 REWARD_TERMS: dict[str, Callable[[StepOutcome, dict[str, Any]], float]] = {
@@ -77,16 +67,6 @@ REWARD_TERMS: dict[str, Callable[[StepOutcome, dict[str, Any]], float]] = {
     "prediction_intrusion": lambda o, c: o.prediction_intrusion,
     "wall": lambda o, c: float(o.wall),
 }
-
-
-PREDICTION_SOURCES = ("observation", "oracle")
-
-
-def check_reward_config(config: dict[str, Any]) -> None:
-    """Raise ``ValueError`` naming the key for an unknown ``prediction_source``."""
-    if config["prediction_source"] not in PREDICTION_SOURCES:
-        raise ValueError(f"env config 'rewards.prediction_source' must be one of "
-                         f"{PREDICTION_SOURCES}, got {config['prediction_source']!r}")
 
 
 def compute_rewards(outcome: StepOutcome, config: dict[str, Any]) -> dict[str, float]:

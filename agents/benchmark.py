@@ -35,7 +35,13 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
+from agents.config import (
+    deep_update,
+    env_density,
+    heldout_env_config,
+    obs_options,
+    predictor_of,
+)
 from agents.stats import summarize, summary_row
 from crowdnav_mif.engine import Engine, GridError, TaskFailure, run_tasks
 
@@ -140,7 +146,7 @@ def model_cell(
     from agents.artifact import read_metadata
 
     cfg = read_metadata(model)["config"]
-    trained_at = int(cfg["env"].get("density", 1))
+    trained_at = env_density(cfg["env"])
     extra = dict(env or {})
     if density is not None:
         extra["density"] = int(density)
@@ -149,7 +155,7 @@ def model_cell(
     return {
         "label": model_label(cfg, obs), "policy": "ppo", "model": str(model), "observation": obs,
         "train_seed": int(cfg["seed"]), "train_density": trained_at,
-        "density": int(env_cfg.get("density", 1)),
+        "density": env_density(env_cfg),
         "env_id": cfg["env_id"], "env": env_cfg,
         "obs_options": obs_options(cfg),
         "episodes": {"start": int(seed_start), "n": int(n_episodes)},

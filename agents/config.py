@@ -16,82 +16,16 @@ from typing import Any
 
 import yaml
 
-from crowdnav_mif.config import ConfigError, load_config_file, merge_config
+from agents.schema import AgentConfig
+from crowdnav_mif.config import ConfigError, load_config_file
+from crowdnav_mif.schema import UnknownKeyError, defaults, validate
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
 def default_config() -> dict[str, Any]:
-    """The full default agent config; every file and override is merged onto it."""
-    return {
-        "name": "ppo",  # run name; the run directory is <name>-d<density>-s<seed>
-        "env_id": "CrowdNavForum-v0",  # anything gym.make accepts (also "module:Id")
-        "env": {},  # env config (split, density, action_type, observation, ...): the env checks
-        # overrides of `env` for the EvalCallback env: fixed held-out episode seeds of the
-        # *train* split, so model selection never sees the test pedestrians of the benchmark
-        "eval_env": {"split": "train"},
-        "seed": 0,  # seeds SB3/torch and the training envs (env i gets seed + i)
-        # Dict observation entries removed before the policy, e.g. ["belief"]
-        "drop_observations": [],
-        # agent-side forecast reduction (agents.obs_wrappers): {top_n: 2, points: [1, 3, 5, 7]};
-        # empty = the full forecast
-        "forecast_subset": {},
-        # observations and actions in the robot-centred goal-aligned frame (GoalFrame)
-        "goal_frame": False,
-        # add predicted closest approaches per forecast trajectory (ForecastFeatures)
-        "forecast_features": False,
-        # replace the forecast by the pedestrians held in place (HeldForecast): the
-        # observation layout of a forecast setup without its information (an ablation)
-        "held_forecast": False,
-        # residual on the MPC planner (agents.residual): {scale: 0.5, planner: {...}};
-        # empty = the policy's action is the velocity itself
-        "residual": {},
-        # warm start by behaviour cloning of the MPC planner (agents.bc.BC_DEFAULTS):
-        # {episodes: 200, dagger_rounds: 0, ...}; empty = PPO from a random init
-        "bc": {},
-        # add the planner's predicted risk of candidate velocities (PlannerCosts):
-        # {n_headings: 16, speeds: [0.5, 1.0]} or {}; null = off
-        "planner_costs": None,
-        # density curriculum (agents.curriculum): {densities: [3, 6, 10], threshold: 0.9,
-        # window: 100}; empty = train at env.density throughout
-        "curriculum": {},
-        # features extractor: "flat" (SB3 CombinedExtractor) | "scaled" | "pedset" | "attention"
-        "features": {"type": "flat", "kwargs": {}},
-        "ppo": {
-            "policy": "MultiInputPolicy",
-            "learning_rate": 3.0e-4,
-            # "constant" | "linear": linear decay from learning_rate to
-            # lr_final_fraction * learning_rate over the run's total_timesteps
-            # (stable_baselines3.common.utils.LinearSchedule; a resumed run keeps the schedule)
-            "lr_schedule": "constant",
-            "lr_final_fraction": 0.0,
-            "n_steps": 512,  # rollout length per env
-            "batch_size": 256,
-            "n_epochs": 10,
-            "gamma": 0.99,
-            "gae_lambda": 0.95,
-            "clip_range": 0.2,
-            "ent_coef": 0.0,
-            "vf_coef": 0.5,
-            "max_grad_norm": 0.5,
-            "policy_kwargs": {},  # e.g. {net_arch: [128, 128]}
-            "device": "cpu",
-        },
-        "train": {
-            "total_timesteps": 200_000,
-            "n_envs": 2,
-            "vec_env": "subproc",  # "subproc" | "dummy" | "sharded" (n_workers processes)
-            "n_workers": 2,  # processes of vec_env "sharded", each stepping n_envs / n_workers
-            "torch_threads": 1,
-            "progress_bar": True,
-            "tensorboard": True,
-            # [env steps, all envs together]; 0: only at the end and on Ctrl-C / SIGTERM
-            "checkpoint_freq": 20_000,
-            "eval_freq": 10_000,  # [env steps, all envs together]; 0 disables evaluation
-            "n_eval_episodes": 20,
-            "eval_seed": 1_000_000,  # eval episodes use seeds eval_seed ... + n - 1
-        },
-    }
+    """The full default agent config (:class:`agents.schema.AgentConfig` as a dict)."""
+    return defaults(AgentConfig)
 
 
 def set_dotted(config: dict[str, Any], assignment: str) -> None:
@@ -171,95 +105,55 @@ def load_agent_config(
         user = deep_update(user, overrides)
     for a in assignments:
         set_dotted(user, a)
-    cfg = merge_config(default_config(), user, where="agent config")
-    validate_agent_config(cfg)
-    return cfg
+    return validate_agent_config(user)
 
 
-#: numeric keys of the agent config: (integer?, low, high, low allowed)
-_NUMBERS: dict[str, tuple[bool, float, float, bool]] = {
-    "seed": (True, 0, 2**32 - 1, True),
-    "ppo.learning_rate": (False, 0.0, 1.0, False),
-    "ppo.lr_final_fraction": (False, 0.0, 1.0, True),
-    "ppo.n_steps": (True, 1, 10**6, True),
-    "ppo.batch_size": (True, 1, 10**7, True),
-    "ppo.n_epochs": (True, 1, 1000, True),
-    "ppo.gamma": (False, 0.0, 1.0, False),
-    "ppo.gae_lambda": (False, 0.0, 1.0, True),
-    "ppo.clip_range": (False, 0.0, 10.0, False),
-    "ppo.ent_coef": (False, 0.0, 10.0, True),
-    "ppo.vf_coef": (False, 0.0, 100.0, True),
-    "ppo.max_grad_norm": (False, 0.0, 1e6, False),
-    "train.total_timesteps": (True, 0, 10**10, True),
-    "train.n_envs": (True, 1, 256, True),
-    "train.torch_threads": (True, 1, 256, True),
-    "train.n_workers": (True, 1, 256, True),
-    "train.checkpoint_freq": (True, 0, 10**10, True),
-    "train.eval_freq": (True, 0, 10**10, True),
-    "train.n_eval_episodes": (True, 1, 10**5, True),
-    "train.eval_seed": (True, 0, 2**32 - 1, True),
-}
+def validate_agent_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """``cfg`` (partial or full) validated into :class:`agents.schema.AgentConfig`.
 
-
-def validate_agent_config(cfg: Mapping[str, Any]) -> None:
-    """Check values of a merged agent config; errors name the key and the reason.
-
-    Numbers must be finite and in range, switches booleans, names strings. The ``env``
+    Numbers must be finite and in range, switches booleans, names strings; errors name the
+    key and the reason. ``bc`` and ``curriculum`` are checked by their modules. The ``env``
     sub-config stays open here (its keys belong to the env); :func:`validate_env_configs`
     checks it in the parent before any worker process starts.
-    """
-    from envs.episode import check_int, check_real
 
-    for key, (integer, lo, hi, lo_ok) in _NUMBERS.items():
-        node: Any = cfg
-        for part in key.split("."):
-            node = node[part]
-        if integer:
-            check_int(key, node, int(lo), int(hi), "an absurd value", where="agent config")
-        else:
-            check_real(key, node, lo, hi, lo_ok, "an absurd value", where="agent config")
-    for key in ("train.progress_bar", "train.tensorboard", "goal_frame", "forecast_features",
-                "held_forecast"):
-        node = cfg
-        for part in key.split("."):
-            node = node[part]
-        if not isinstance(node, bool):
-            raise ConfigError(f"agent config '{key}' must be true or false, got {node!r}")
-    if cfg["ppo"]["lr_schedule"] not in ("constant", "linear"):
-        raise ConfigError(f"agent config 'ppo.lr_schedule' must be 'constant' or 'linear', "
-                          f"got {cfg['ppo']['lr_schedule']!r}")
-    if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
-        raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
-                          f"'sharded', got {cfg['train']['vec_env']!r}")
+    Returns:
+        The full resolved config (a new dict).
+    """
     from agents.bc import bc_config
     from agents.curriculum import curriculum_config
 
-    bc_config(cfg)
-    curriculum_config(cfg)
-    drop = cfg["drop_observations"]
-    if not isinstance(drop, list) or not all(isinstance(d, str) for d in drop):
-        raise ConfigError(f"agent config 'drop_observations' must be a list of names, got {drop!r}")
+    out = validate(AgentConfig, cfg, where="agent config")
+    bc_config(out)
+    curriculum_config(out)
+    return out
 
 
 def validate_env_configs(cfg: Mapping[str, Any]) -> None:
     """Check ``env`` and the eval env laid over it (forum env ids only), naming the key."""
     if not str(cfg["env_id"]).startswith("CrowdNavForum"):
         return
-    from envs.crowdnav_env import CrowdNavForumEnv
-    from envs.episode import validate_config
+    from envs.schema import EnvConfig
 
     for label, env_cfg in (("env", cfg["env"]), ("eval_env", eval_env_config(cfg))):
-        merged = merge_config(CrowdNavForumEnv.default_config(), env_cfg,
-                              where=f"agent config {label}")
         try:
-            validate_config(merged)
+            validate(EnvConfig, env_cfg, where="env config")
+        except UnknownKeyError as exc:
+            raise UnknownKeyError(exc.key, f"agent config {label}", exc.known,
+                                  exc.path) from None
         except ConfigError as exc:
             raise ConfigError(f"agent config {label}: {exc}") from None
 
 
 def density_of(config: Mapping[str, Any]) -> int:
-    """The env density of a config (1 when the env default applies)."""
-    return int(config.get("env", {}).get("density", 1))
+    """The env density of a config (the env schema's default when unset)."""
+    return env_density(config.get("env", {}))
+
+
+def env_density(env_config: Mapping[str, Any]) -> int:
+    """The density of env config overrides (:class:`envs.schema.EnvConfig`'s when unset)."""
+    from envs.schema import EnvConfig
+
+    return int(env_config.get("density", EnvConfig.model_fields["density"].default))
 
 
 def predictor_of(config: Mapping[str, Any]) -> str:

@@ -30,13 +30,14 @@ class UnknownKeyError(ConfigError):
     """A key absent from the schema; the message lists the known keys.
 
     Attributes:
-        key: the unknown key. path: the dotted path of its parent ("" at the top).
-        known: the keys allowed there, sorted.
+        key: the unknown key. known: the keys allowed there, sorted.
+        path: the dotted path of its parent below the config's top ("" at the top).
     """
 
-    def __init__(self, key: str, where: str, known: list[str]) -> None:
-        self.key, self.known = key, known
-        super().__init__(f"unknown key '{key}' in {where} (known keys: {', '.join(known)})")
+    def __init__(self, key: str, where: str, known: list[str], path: str = "") -> None:
+        self.key, self.known, self.path = key, known, path
+        at = f"{where}.{path}" if path else where
+        super().__init__(f"unknown key '{key}' in {at} (known keys: {', '.join(known)})")
 
 
 def _real(v: Any) -> float:
@@ -86,12 +87,7 @@ def key(default: Any, doc: str, unit: str = "", *, note: str = "", **bounds: Any
     """
     extra = {"unit": unit, "note": note} if unit or note else None
     text = f"{doc} [{unit}]" if unit else doc
-    if isinstance(default, BaseModel):  # a nested section: a fresh one per instance
-        return Field(default_factory=type(default), description=text,
-                     json_schema_extra=extra, **bounds)
-    if isinstance(default, (dict, list)):
-        return Field(default_factory=lambda: typing.cast(Any, type(default))(default),
-                     description=text, json_schema_extra=extra, **bounds)
+    # pydantic deep-copies a mutable default (list, dict, section) for each instance
     return Field(default, description=text, json_schema_extra=extra, **bounds)
 
 
@@ -142,8 +138,8 @@ def _config_error(model: type[Section], err: Any, where: str) -> ConfigError:
     path, kind, v = ".".join(map(str, loc)), err["type"], err.get("input")
     if kind == "extra_forbidden":
         parent = _field_at(model, loc[:-1]).annotation if loc[:-1] else model
-        return UnknownKeyError(str(loc[-1]), ".".join([where, *map(str, loc[:-1])]),
-                               sorted(parent.model_fields))
+        return UnknownKeyError(str(loc[-1]), where, sorted(parent.model_fields),
+                               ".".join(map(str, loc[:-1])))
     if not loc:  # a model validator: a rule across keys
         return ConfigError(f"{where}: {err.get('ctx', {}).get('error', err['msg'])}")
     return ConfigError(f"{where} '{path}' {_reason(_field_at(model, loc), kind, v, err)}")
@@ -188,8 +184,8 @@ def key_table(model: type[Section], prefix: str = "") -> list[str]:
             rows += key_table(ann, f"{dotted}.")
             continue
         default = info.get_default(call_default_factory=True)
-        rows.append(f"| `{dotted}` | `{_show(default)}` | {_range(info)} | "
-                    f"{info.description or ''} |")
+        text = (info.description or "").replace("|", "\\|")
+        rows.append(f"| `{dotted}` | `{_show(default)}` | {_range(info)} | {text} |")
     return rows
 
 
@@ -207,6 +203,10 @@ def _range(info: Any) -> str:
     lo = _bound(info, "ge")
     gt = _bound(info, "gt")
     hi = _bound(info, "le")
-    low = f"≥ {lo:g}" if lo is not None else (f"> {gt:g}" if gt is not None else "")
-    high = f"≤ {hi:g}" if hi is not None else ""
+    low = f"≥ {_num(lo)}" if lo is not None else (f"> {_num(gt)}" if gt is not None else "")
+    high = f"≤ {_num(hi)}" if hi is not None else ""
     return ", ".join(p for p in (low, high) if p)
+
+
+def _num(x: float) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"

@@ -224,3 +224,21 @@ def env_key_table() -> str:
     """The Markdown key table of docs/env.md, generated from :class:`EnvConfig`."""
     head = ["| key | default | range | meaning [unit] |", "|---|---|---|---|"]
     return "\n".join(head + key_table(EnvConfig)) + "\n"
+
+
+#: the markers around the generated key table in docs/env.md
+DOC_BEGIN = "<!-- env config keys: generated from envs.schema.EnvConfig -->"
+DOC_END = "<!-- end of env config keys -->"
+
+
+def with_key_table(doc: str) -> str:
+    """``doc`` (docs/env.md's text) with its key table between the markers regenerated.
+
+    Raises:
+        ValueError: the markers are missing.
+    """
+    head, sep, rest = doc.partition(DOC_BEGIN)
+    _, sep2, tail = rest.partition(DOC_END)
+    if not (sep and sep2):
+        raise ValueError(f"no '{DOC_BEGIN}' ... '{DOC_END}' block to regenerate")
+    return f"{head}{DOC_BEGIN}\n{env_key_table()}{DOC_END}{tail}"

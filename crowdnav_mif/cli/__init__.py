@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "compare",  # compare (paired statistics, why-it-loses)
     "cache",  # cache build / info / clear
     "runs",  # runs-status / forecast-swap / ship-weights
+    "config",  # config show / schema
 )
 
 

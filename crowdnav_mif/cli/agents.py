@@ -298,7 +298,9 @@ def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], 
     if args.model not in BASELINES:
         raise CLIError(f"no model file at {args.model} and no baseline of that name "
                        f"(known: {', '.join(BASELINES)})")
-    density = args.density or 1
+    from agents.config import env_density
+
+    density = args.density or env_density({})
     if args.model == "mpc":
         cell = planner_cell(args.predictor, density, args.episodes, seed_start=args.seed_start)
     else:

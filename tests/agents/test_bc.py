@@ -205,8 +205,13 @@ def test_env_set_density_checks_its_value() -> None:
     env = make_env(ENV, CV)
     env.unwrapped.set_density(3)
     assert env.unwrapped.config["density"] == 3
-    with pytest.raises(ConfigError, match="density must be an integer >= 1, got 0"):
+    with pytest.raises(ConfigError, match="set_density 'density' must be an integer >= 1, got 0"):
         env.unwrapped.set_density(0)
+    with pytest.raises(ConfigError, match=r"'density' must be an integer <= 50 \(overlaid"):
+        env.unwrapped.set_density(51)
+    with pytest.raises(ConfigError, match="'density' must be an integer >= 1, got 2.0"):
+        env.unwrapped.set_density(2.0)
+    assert env.unwrapped.config["density"] == 3
 
 
 def test_planner_costs_see_a_pedestrian_on_the_way_to_the_goal() -> None:

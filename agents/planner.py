@@ -43,59 +43,44 @@ differentiable dynamics model that MPPI's rollouts would need.
 
 from __future__ import annotations
 
-import inspect
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from agents.schema import PlannerConfig
+from crowdnav_mif.schema import defaults, validate
+
 
 class MPCPlanner:
     """Sampling MPC over constant-velocity candidates against forecast trajectories.
 
-    The defaults were chosen on train-split episodes (docs/agents.md, "Tuning"), never on the
-    benchmark's test episodes.
-
     Args:
-        horizon_s: look-ahead [s] (capped at the env's forecast horizon).
-        plan_dt: spacing of the plan times [s].
-        n_headings: candidate headings, evenly spaced, the first toward the goal.
-        speeds: candidate speeds as fractions of v_max (besides stopping).
-        margin: [m] surface gap counted as a (predicted) contact.
-        tau: [s] discount time of predicted contacts (later ones are less certain).
-        comfort: [m] surface gap below which the proximity cost grows (linearly to 1 at 0).
-        w_collision, w_proximity, w_progress, w_smooth: cost weights (see module docstring).
+        **config: :class:`agents.schema.PlannerConfig` keys (defaults, units and ranges
+            there): ``horizon_s``, ``plan_dt``, ``n_headings``, ``speeds``, ``margin``,
+            ``tau``, ``comfort``, ``w_collision``, ``w_proximity``, ``w_progress``,
+            ``w_smooth``. An unknown key or a bad value raises ConfigError naming it.
     """
 
     name = "mpc"
 
-    def __init__(
-        self, horizon_s: float = 4.0, plan_dt: float = 0.1, n_headings: int = 24,
-        speeds: Sequence[float] = (0.25, 0.5, 0.75, 1.0), margin: float = 0.1,
-        tau: float = 1.5, comfort: float = 0.6, w_collision: float = 10.0,
-        w_proximity: float = 4.0, w_progress: float = 1.0, w_smooth: float = 0.05,
-    ) -> None:
-        if horizon_s <= 0 or plan_dt <= 0 or n_headings < 1 or len(speeds) == 0 or comfort <= 0:
-            raise ValueError("mpc needs horizon_s > 0, plan_dt > 0, n_headings >= 1, speeds "
-                             "and comfort > 0")
-        self.horizon_s, self.plan_dt = float(horizon_s), float(plan_dt)
-        self.n_headings, self.speeds = int(n_headings), np.asarray(speeds, float)
-        self.margin, self.tau, self.comfort = float(margin), float(tau), float(comfort)
-        self.w = (float(w_collision), float(w_proximity), float(w_progress), float(w_smooth))
+    def __init__(self, **config: Any) -> None:
+        c = validate(PlannerConfig, config, where="mpc planner config")
+        self.horizon_s, self.plan_dt = c["horizon_s"], c["plan_dt"]
+        self.n_headings, self.speeds = c["n_headings"], np.asarray(c["speeds"], float)
+        self.margin, self.tau, self.comfort = c["margin"], c["tau"], c["comfort"]
+        self.w = (c["w_collision"], c["w_proximity"], c["w_progress"], c["w_smooth"])
         self.prev = np.zeros(2)
 
     @classmethod
     def default_config(cls) -> dict[str, Any]:
-        """The constructor's defaults, as JSON-able values.
+        """The defaults (:class:`agents.schema.PlannerConfig`), as JSON-able values.
 
         A benchmark cell stores them resolved, so a changed default gives a new cell key
         instead of reusing stale results.
         """
-        sig = inspect.signature(cls.__init__)
-        return {k: (list(p.default) if isinstance(p.default, tuple) else p.default)
-                for k, p in sig.parameters.items() if k != "self"}
+        return defaults(PlannerConfig)
 
     # --- policy protocol ----------------------------------------------------------------
 

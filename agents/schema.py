@@ -26,6 +26,35 @@ def _names(v: Any) -> Any:
     return v
 
 
+class PlannerConfig(Section):
+    """The forecast-driven MPC planner (:class:`agents.planner.MPCPlanner`).
+
+    Defaults chosen on train-split episodes (docs/agents.md, "Tuning"), never on the
+    benchmark's test episodes.
+    """
+
+    horizon_s: Real = key(4.0, "look-ahead (capped at the env's forecast horizon)", "s",
+                          gt=0.0, le=60.0)
+    plan_dt: Real = key(0.1, "spacing of the plan times", "s", gt=0.0, le=5.0)
+    n_headings: Int = key(24, "candidate headings, evenly spaced, the first toward the goal",
+                          ge=1, le=360)
+    speeds: list[Real] = key([0.25, 0.5, 0.75, 1.0], "candidate speeds as fractions of v_max "
+                             "(besides stopping)", min_length=1)
+    margin: Real = key(0.1, "surface gap counted as a (predicted) contact", "m",
+                       ge=0.0, le=5.0)
+    tau: Real = key(1.5, "discount time of predicted contacts (later ones are less certain)",
+                    "s", gt=0.0, le=1000.0)
+    comfort: Real = key(0.6, "surface gap below which the proximity cost grows (linearly to "
+                             "1 at 0)", "m", gt=0.0, le=10.0)
+    w_collision: Real = key(10.0, "weight of the discounted expected contacts",
+                            note="a weight", ge=0.0, le=1e6)
+    w_proximity: Real = key(4.0, "weight of the proximity cost", note="a weight",
+                            ge=0.0, le=1e6)
+    w_progress: Real = key(1.0, "weight of the progress to the goal", note="a weight",
+                           ge=0.0, le=1e6)
+    w_smooth: Real = key(0.05, "weight of velocity changes", note="a weight", ge=0.0, le=1e6)
+
+
 class FeaturesConfig(Section):
     """The policy's features extractor (:mod:`agents.features`)."""
 

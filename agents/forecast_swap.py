@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.stats import mcnemar_p
+from crowdnav_mif.predictors import gives_forecasts
 
 #: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
 SOURCE_CONFIG: dict[str, dict[str, Any]] = {
@@ -59,7 +60,7 @@ def swapped_setup(model: str | Path, source: str, density: int) -> Any:
 
     setup = load_policy(model, {"density": density})
     obs = setup.env_config["observation"]
-    if obs.get("predictor", "none") == "none":
+    if not gives_forecasts(obs.get("predictor", "none")):
         raise ValueError(f"{model}: trained without a forecast in its observation "
                          f"(observation.predictor 'none'): nothing to swap")
     if source == "held":

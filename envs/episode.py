@@ -106,12 +106,13 @@ def make_forecast_source(
     o: dict[str, Any], spec: ForecastSpec, crowd: ReplayCrowd
 ) -> CachedSource | OnlineSource | OracleSource | None:
     """The forecast source for ``observation.predictor`` (None for "none")."""
+    from crowdnav_mif.predictors import gives_forecasts, is_ground_truth, make_predictor
+
     name = o["predictor"]
-    if name == "none":
+    if not gives_forecasts(name):
         return None
-    if name == "oracle":
+    if is_ground_truth(name):
         return OracleSource(spec)
-    from crowdnav_mif.predictors import make_predictor
 
     try:
         predictor = make_predictor(name, **forecast_predictor_config(o, spec.top_n))

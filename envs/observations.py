@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crowdnav_mif.forum import N_INTENTIONS
+from crowdnav_mif.predictors import gives_forecasts
 
 from .forecast_cache import ForecastFrame
 
@@ -178,7 +179,7 @@ class ObservationBuilder:
 
     def __init__(self, config: dict[str, Any]) -> None:
         names = list(config["modules"])
-        if config["predictor"] == "none":
+        if not gives_forecasts(config["predictor"]):
             names = [m for m in names if m != "forecast"]
         unknown = [m for m in names if m not in OBSERVATION_MODULES]
         if unknown:

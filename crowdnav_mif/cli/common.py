@@ -47,9 +47,9 @@ def check_names(flag: str, names: Iterable[str], known: Iterable[str]) -> None:
 
 def env_predictor_names() -> list[str]:
     """Predictor names the env's ``observation.predictor`` accepts."""
-    from crowdnav_mif.predictors.base import available_predictors
+    from crowdnav_mif.predictors.base import env_predictor_names as names
 
-    return ["none", *available_predictors(), "oracle"]
+    return names()
 
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:

@@ -426,7 +426,21 @@ def available_predictors() -> list[str]:
 
 def env_predictor_names() -> list[str]:
     """Names the env's ``observation.predictor`` accepts (``module:Class`` besides)."""
-    return ["none", *available_predictors(), "oracle"]
+    bare = [n for n, e in ENV_SOURCES.items() if not e.forecasts]  # "none"
+    truth = [n for n, e in ENV_SOURCES.items() if e.ground_truth]  # "oracle"
+    return [*bare, *available_predictors(), *truth]
+
+
+def gives_forecasts(name: str) -> bool:
+    """Whether ``observation.predictor`` ``name`` puts forecasts in the observation."""
+    entry = ENV_SOURCES.get(name)
+    return entry is None or entry.forecasts
+
+
+def is_ground_truth(name: str) -> bool:
+    """Whether ``name``'s forecasts are the replay's true future (the oracle source)."""
+    entry = ENV_SOURCES.get(name)
+    return entry is not None and entry.ground_truth
 
 
 def predictor_entry(name: str) -> PredictorEntry:

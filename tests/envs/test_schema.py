@@ -108,3 +108,12 @@ def test_json_schema_carries_defaults_units_and_ranges():
     assert (top_n["default"], top_n["minimum"], top_n["maximum"]) == (3, 1, 34)
     assert s["additionalProperties"] is False
     json.dumps(s)  # JSON-able
+
+
+def test_the_special_predictor_names_are_registry_properties():
+    from crowdnav_mif.predictors import env_predictor_names, gives_forecasts, is_ground_truth
+
+    names = env_predictor_names()
+    assert names[0] == "none" and names[-1] == "oracle" and "cv" in names
+    assert [n for n in names if not gives_forecasts(n)] == ["none"]
+    assert [n for n in names if is_ground_truth(n)] == ["oracle"]

@@ -96,14 +96,16 @@ def defaults(model: type[Section]) -> dict[str, Any]:
     return model().model_dump()
 
 
-def validate(model: type[Section], data: Mapping[str, Any] | None,
+def validate(model: type[Section], data: Mapping[str, Any] | Section | None,
              where: str = "config") -> dict[str, Any]:
-    """``data`` (partial, nested) validated into ``model``; the full resolved dict.
+    """``data`` (partial, nested; or a model instance) validated into ``model``; the full dict.
 
     Raises:
         UnknownKeyError: a key not in the schema, named by its path.
         ConfigError: a bad value, e.g. ``env config 'v_max' must be finite, got inf``.
     """
+    if isinstance(data, BaseModel):
+        data = data.model_dump()
     if data is not None and not isinstance(data, Mapping):
         raise ConfigError(f"{where} must be a mapping, got {data!r}")
     try:

@@ -125,9 +125,11 @@ class CrowdNavForumEnv(gym.Env):
     relative velocity; NaN without a collision), see :mod:`envs.attribution`.
 
     ## Arguments
-    ``gym.make("CrowdNavForum-v0", config={...}, render_mode=None)``; keys in
-    :meth:`default_config` (unknown keys raise ``ConfigError`` naming them; numeric values
-    are checked finite and in range). ``crowd`` is ``"replay"`` (real data: a data
+    ``gym.make("CrowdNavForum-v0", config={...}, render_mode=None)``; the keys, defaults,
+    units and ranges are the typed schema :class:`envs.schema.EnvConfig` (docs/env.md, "Config
+    values"), which the (partial) dict, or an ``EnvConfig``, is validated into: an unknown
+    key or a bad value raises ``ConfigError`` naming its path and the allowed values.
+    ``crowd`` is ``"replay"`` (real data: a data
     directory asked for by ``data`` or ``$CROWDNAV_MIF_DATA`` must hold track files; the
     synthetic crowd only when none is asked for or found), ``"synthetic"``, or a
     :class:`envs.crowd.ReplayCrowd` built from any tracks. ``env.data_source`` and the
@@ -143,7 +145,7 @@ class CrowdNavForumEnv(gym.Env):
 
     def __init__(
         self,
-        config: dict[str, Any] | None = None,
+        config: dict[str, Any] | EnvConfig | None = None,
         crowd: str | ReplayCrowd = "replay",
         render_mode: str | None = None,
     ) -> None:

@@ -19,7 +19,7 @@ from .schema import EnvConfig
 _DATA_MEMO: dict[tuple[str, tuple[str, ...] | None], list[Track]] = {}
 _SYNTH_MEMO: dict[str, list[Track]] = {}
 
-def validate_config(c: dict[str, Any]) -> dict[str, Any]:
+def validate_config(c: dict[str, Any] | EnvConfig | None) -> dict[str, Any]:
     """``c`` (partial or full) validated into :class:`envs.schema.EnvConfig`; the full dict.
 
     Unknown keys, bad values (each numeric key a finite number in its range) and a time limit

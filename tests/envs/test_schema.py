@@ -117,3 +117,13 @@ def test_the_special_predictor_names_are_registry_properties():
     assert names[0] == "none" and names[-1] == "oracle" and "cv" in names
     assert [n for n in names if not gives_forecasts(n)] == ["none"]
     assert [n for n in names if is_ground_truth(n)] == ["oracle"]
+
+
+def test_the_env_takes_a_typed_config_too(small_crowd):
+    from envs.schema import ObservationConfig
+
+    typed = EnvConfig(density=2, observation=ObservationConfig(predictor="none"))
+    env = CrowdNavForumEnv(typed, crowd=small_crowd)
+    assert env.config == CrowdNavForumEnv({"density": 2, "observation": {"predictor": "none"}},
+                                          crowd=small_crowd).config
+    assert env.config["density"] == 2 and "forecast" not in env.observation_space.spaces

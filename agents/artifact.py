@@ -61,7 +61,7 @@ MAX_WEIGHT = 1e4
 
 def with_metadata(blob: bytes, metadata: Mapping[str, Any]) -> bytes:
     """The zip ``blob`` with ``metadata`` (plus ``policy_sha256``) as its metadata entry."""
-    from agents.safe_load import network_digest
+    from crowdnav_mif.agents.safe_load import network_digest
 
     doc = metadata_json(metadata, network_digest(io.BytesIO(blob)))
     out = io.BytesIO()
@@ -154,8 +154,8 @@ def verify_network(path: Path, meta: Mapping[str, Any], trust_pickle: bool = Fal
             a missing digest passes only with ``trust_pickle`` (a file you vouch for).
     """
     import torch
+    from crowdnav_mif.agents.safe_load import NETWORK_ENTRY, read_network
 
-    from agents.safe_load import NETWORK_ENTRY, read_network
     from crowdnav_mif.predictors.weights import state_digest
 
     try:
@@ -177,7 +177,8 @@ def verify_network(path: Path, meta: Mapping[str, Any], trust_pickle: bool = Fal
     if want is None and not trust_pickle:
         raise PolicyLoadError(
             f"policy {path}: its metadata records no digest of '{NETWORK_ENTRY}' (saved before "
-            "digests); re-stamp a zip you made with `python -m agents.artifact restamp PATH`")
+            "digests); re-stamp a zip you made with "
+            "`python -m crowdnav_mif.agents.artifact restamp PATH`")
     if want is not None and got != want:
         raise PolicyLoadError(
             f"policy {path}: '{NETWORK_ENTRY}' does not match the digest its metadata records "
@@ -207,7 +208,7 @@ def load_model(path: str | Path, device: str = "cpu", env: Any = None,
         FileNotFoundError: no model at ``path``.
         PolicyLoadError: a zip that cannot be loaded safely; one line naming the file.
     """
-    from agents.safe_load import load_ppo, trust_pickle_default
+    from crowdnav_mif.agents.safe_load import load_ppo, trust_pickle_default
 
     trust = trust_pickle_default() if trust_pickle is None else bool(trust_pickle)
     path = Path(path)
@@ -235,10 +236,10 @@ def restamp(path: str | Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m agents.artifact restamp PATH...``: add digests to trusted zips."""
+    """``python -m crowdnav_mif.agents.artifact restamp PATH...``: add digests to trusted zips."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m agents.artifact")
+    ap = argparse.ArgumentParser(prog="python -m crowdnav_mif.agents.artifact")
     ap.add_argument("command", choices=["restamp"])
     ap.add_argument("paths", nargs="+", type=Path)
     args = ap.parse_args(argv)

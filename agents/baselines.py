@@ -143,7 +143,7 @@ class ORCAPolicy:
 
 def _mpc(**kwargs: Any) -> Any:
     """The forecast-driven MPC planner (:mod:`agents.planner`), imported on use."""
-    from agents.planner import MPCPlanner
+    from crowdnav_mif.agents.planner import MPCPlanner
 
     return MPCPlanner(**kwargs)
 

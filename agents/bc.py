@@ -33,8 +33,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from crowdnav_mif.agents.planner import MPCPlanner
 
-from agents.planner import MPCPlanner
 from crowdnav_mif.config import ConfigError, merge_config
 from crowdnav_mif.io import atomic_write
 
@@ -120,8 +120,8 @@ def expert_action(env: gym.Env, velocity: np.ndarray) -> np.ndarray:
     Through the residual planner (the correction from its own plan, in units of its range)
     and the goal frame (rotated into it, norm capped at 1) when the chain has them.
     """
-    from agents.obs_wrappers import GoalFrame
-    from agents.residual import ResidualPlanner
+    from crowdnav_mif.agents.obs_wrappers import GoalFrame
+    from crowdnav_mif.agents.residual import ResidualPlanner
 
     chain, node = [], env
     while isinstance(node, gym.Wrapper):
@@ -332,11 +332,10 @@ def split_episodes(demos: Demonstrations, val_fraction: float,
 
 
 def _expert_venv(config: Mapping[str, Any], cfg: Mapping[str, Any], seed: int) -> Any:
+    from crowdnav_mif.agents.config import obs_options
+    from crowdnav_mif.agents.rollout import make_env
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    from agents.config import obs_options
-    from agents.rollout import make_env
 
     n = int(config["train"]["n_envs"])
     cls = SubprocVecEnv if n > 1 and config["train"]["vec_env"] != "dummy" else DummyVecEnv

@@ -35,8 +35,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.config import deep_update, heldout_env_config, obs_options, predictor_of
-from agents.stats import summarize, summary_row
+from crowdnav_mif.agents.config import deep_update, heldout_env_config, obs_options, predictor_of
+from crowdnav_mif.agents.stats import summarize, summary_row
+
 from crowdnav_mif.engine import Engine, GridError, TaskFailure, run_tasks
 
 
@@ -86,7 +87,7 @@ def planner_cell(
     current positions); the planner reads it from the observation.
     """
     if policy == "mpc":  # resolved parameters: part of the cell's key
-        from agents.planner import MPCPlanner
+        from crowdnav_mif.agents.planner import MPCPlanner
 
         policy_kwargs = {**MPCPlanner.default_config(), **policy_kwargs}
     obs = {**PLANNER_OBSERVATION, "predictor": str(predictor)}
@@ -137,7 +138,7 @@ def model_cell(
         env: extra env overrides laid over the model's held-out env config.
         record_trajectories: keep trajectories of this many first episodes.
     """
-    from agents.artifact import read_metadata
+    from crowdnav_mif.agents.artifact import read_metadata
 
     cfg = read_metadata(model)["config"]
     trained_at = int(cfg["env"].get("density", 1))
@@ -159,7 +160,12 @@ def model_cell(
 
 def cell_setup(cell: Mapping[str, Any]) -> Any:
     """The cell's policy and env as an :class:`agents.rollout.PolicySetup`."""
-    from agents.rollout import PolicySetup, load_policy, policy_setup, require_training_data
+    from crowdnav_mif.agents.rollout import (
+        PolicySetup,
+        load_policy,
+        policy_setup,
+        require_training_data,
+    )
 
     if cell["policy"] == "ppo":
         loaded = load_policy(cell["model"], name=cell["label"], check_data=False)
@@ -181,10 +187,9 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
         env the probe cannot read), "wall_s"}``.
     """
     import torch
-
-    from agents.evaluate import episode_seeds
-    from agents.rollout import crowd_provenance, run_episodes
-    from agents.why import WhyProbe, probe_supported
+    from crowdnav_mif.agents.evaluate import episode_seeds
+    from crowdnav_mif.agents.rollout import crowd_provenance, run_episodes
+    from crowdnav_mif.agents.why import WhyProbe, probe_supported
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -213,7 +218,7 @@ def run_cell(cell: Mapping[str, Any]) -> dict[str, Any]:
 
 def cell_predictor(cell: Mapping[str, Any]) -> str:
     """The predictor name of a cell's observation (``"none"`` when unset)."""
-    from agents.config import predictor_of
+    from crowdnav_mif.agents.config import predictor_of
 
     return predictor_of({"env": cell.get("env", {})})
 
@@ -467,7 +472,7 @@ def reason_counts(records: Sequence[Mapping[str, Any]]) -> dict[str, int]:
 
     Records without a verdict (from before attribution existed) count under ``unjudged``.
     """
-    from envs.attribution import REASONS
+    from crowdnav_mif.envs.attribution import REASONS
 
     out = {f"collisions_{r}": 0 for r in (*REASONS, "unjudged")}
     for r in records:
@@ -486,7 +491,7 @@ def _order(label: str) -> tuple[int, str]:
 
 def markdown_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
     """The human table of pooled rows (:func:`agents.report.markdown_rows`)."""
-    from agents.report import markdown_rows as rows_md
+    from crowdnav_mif.agents.report import markdown_rows as rows_md
 
     return rows_md(rows)
 
@@ -494,7 +499,7 @@ def markdown_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
 def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
                   reference: str | None = None) -> dict[str, Path]:
     """Write the tables and plots of a run (:func:`agents.report.write_outputs`)."""
-    from agents.paired import REFERENCE
-    from agents.report import write_outputs as write
+    from crowdnav_mif.agents.paired import REFERENCE
+    from crowdnav_mif.agents.report import write_outputs as write
 
     return write(results, out_dir, REFERENCE if reference is None else reference)

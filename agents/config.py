@@ -208,7 +208,7 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
     sub-config stays open here (its keys belong to the env); :func:`validate_env_configs`
     checks it in the parent before any worker process starts.
     """
-    from envs.episode import check_int, check_real
+    from crowdnav_mif.envs.episode import check_int, check_real
 
     for key, (integer, lo, hi, lo_ok) in _NUMBERS.items():
         node: Any = cfg
@@ -231,8 +231,8 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> None:
     if cfg["train"]["vec_env"] not in ("subproc", "dummy", "sharded"):
         raise ConfigError(f"agent config 'train.vec_env' must be 'subproc', 'dummy' or "
                           f"'sharded', got {cfg['train']['vec_env']!r}")
-    from agents.bc import bc_config
-    from agents.curriculum import curriculum_config
+    from crowdnav_mif.agents.bc import bc_config
+    from crowdnav_mif.agents.curriculum import curriculum_config
 
     bc_config(cfg)
     curriculum_config(cfg)
@@ -245,8 +245,8 @@ def validate_env_configs(cfg: Mapping[str, Any]) -> None:
     """Check ``env`` and the eval env laid over it (forum env ids only), naming the key."""
     if not str(cfg["env_id"]).startswith("CrowdNavForum"):
         return
-    from envs.crowdnav_env import CrowdNavForumEnv
-    from envs.episode import validate_config
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.episode import validate_config
 
     for label, env_cfg in (("env", cfg["env"]), ("eval_env", eval_env_config(cfg))):
         merged = merge_config(CrowdNavForumEnv.default_config(), env_cfg,

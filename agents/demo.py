@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.benchmark import (
+from crowdnav_mif.agents.benchmark import (
     baseline_cell,
     markdown_rows,
     model_cell,
@@ -31,8 +31,8 @@ def shipped_policies(policy_dir: str | Path = POLICY_DIR) -> list[Path]:
 
     Sorted densest first (x3, the headline setting), then by name.
     """
-    from agents.artifact import read_metadata
-    from agents.config import density_of
+    from crowdnav_mif.agents.artifact import read_metadata
+    from crowdnav_mif.agents.config import density_of
 
     found = []
     for p in Path(policy_dir).glob("*.zip"):
@@ -51,8 +51,7 @@ def record_gif(model_path: str | Path, path: str | Path, seed: int = 0,
         ``{"gif": path, "frames": n, "success": bool, "collision": bool}``.
     """
     import torch
-
-    from agents.rollout import load_policy, record_episode
+    from crowdnav_mif.agents.rollout import load_policy, record_episode
 
     torch.set_num_threads(1)  # batch-1 inference
     extra = {"density": int(density)} if density is not None else {}
@@ -84,8 +83,8 @@ def success_gif(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
         ``{"gif", "frames", "policy", "seed", "success", "collision", "rule"}``, or None
         without results.
     """
-    from agents.benchmark import cell_setup
-    from agents.rollout import record_episode
+    from crowdnav_mif.agents.benchmark import cell_setup
+    from crowdnav_mif.agents.rollout import record_episode
 
     labels = [r["cell"]["label"] for r in results]
     if not labels:
@@ -139,7 +138,8 @@ def run_demo(
         ``{"rows": pooled rows, "table": markdown, "gif": dict or None, "policies": [...],
         "notes": [...]}``.
     """
-    from agents.rollout import require_training_data
+    from crowdnav_mif.agents.rollout import require_training_data
+
     from crowdnav_mif.io import markdown_table
     from crowdnav_mif.paths import DataNotFoundError
 
@@ -152,7 +152,7 @@ def run_demo(
         if c["density"] != int(density):
             continue
         try:
-            from agents.artifact import read_metadata
+            from crowdnav_mif.agents.artifact import read_metadata
 
             require_training_data(m, read_metadata(m), c["env"])
         except DataNotFoundError:

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from agents.rollout import (  # noqa: F401  (re-exported: the evaluator's public names)
+from crowdnav_mif.agents.rollout import (  # noqa: F401  (re-exported: the evaluator's public names)
     END_KEYS,
     FAULT_KEYS,
     EpisodeRecord,

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.stats import mcnemar_p
+from crowdnav_mif.agents.stats import mcnemar_p
 
 #: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
 SOURCE_CONFIG: dict[str, dict[str, Any]] = {
@@ -55,7 +55,7 @@ def swapped_setup(model: str | Path, source: str, density: int) -> Any:
     Raises:
         ValueError: the policy has no forecast in its observation.
     """
-    from agents.rollout import load_policy
+    from crowdnav_mif.agents.rollout import load_policy
 
     setup = load_policy(model, {"density": density})
     obs = setup.env_config["observation"]
@@ -74,9 +74,9 @@ def evaluate_cell(model: str, source: str, density: int, episodes: int, seed_sta
                   path: str) -> str:
     """Evaluate one policy with one forecast source and write its episodes (atomically)."""
     import torch
+    from crowdnav_mif.agents.evaluate import episode_seeds
+    from crowdnav_mif.agents.rollout import run_episodes
 
-    from agents.evaluate import episode_seeds
-    from agents.rollout import run_episodes
     from crowdnav_mif.io import write_csv
 
     torch.set_num_threads(1)
@@ -103,7 +103,7 @@ def _read(path: Path) -> dict[int, dict[str, str]]:
 
 
 def _pct(k: int, n: int) -> str:
-    from agents.stats import wilson_interval
+    from crowdnav_mif.agents.stats import wilson_interval
 
     return wilson_interval(k, n).fmt(percent=True)
 

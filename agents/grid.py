@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.config import load_agent_config, run_name
+from crowdnav_mif.agents.config import load_agent_config, run_name
+
 from crowdnav_mif.engine import Engine, GridError, Resources, TaskFailure, run_tasks
 
 #: setup name -> shipped agent config (agents/configs/<name>.yaml); add setups here
@@ -141,7 +142,7 @@ def finished_steps(cfg: dict[str, Any], runs: str | Path) -> int | None:
     A finished run is not trained again: resuming it would re-save (re-stamp) its models,
     whose new digests would change the benchmark cells' keys.
     """
-    from agents.artifact import read_metadata
+    from crowdnav_mif.agents.artifact import read_metadata
 
     run = Path(runs) / run_name(cfg)
     try:
@@ -155,7 +156,7 @@ def finished_steps(cfg: dict[str, Any], runs: str | Path) -> int | None:
 
 def train_task(task: dict[str, Any]) -> dict[str, Any]:
     """Train (or resume) one run on a worker; its run directory is under ``task["runs"]``."""
-    from agents.train import train
+    from crowdnav_mif.agents.train import train
 
     t0 = time.perf_counter()
     steps = finished_steps(task["config"], task["runs"])
@@ -195,7 +196,7 @@ def train_all(cfgs: list[dict[str, Any]], opts: GridOptions, engine: Engine | No
 
 def model_of(cfg: dict[str, Any], opts: GridOptions) -> Path | None:
     """The run's model to benchmark: best held-out checkpoint, else final (None: no model)."""
-    from agents.artifact import read_metadata
+    from crowdnav_mif.agents.artifact import read_metadata
 
     run = Path(opts.runs) / run_name(cfg)
     best, final = run / "best" / "best_model.zip", run / "final.zip"
@@ -211,8 +212,8 @@ def model_of(cfg: dict[str, Any], opts: GridOptions) -> Path | None:
 
 def convergence_table(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, Any]]:
     """One row per run: steps, wall time, the convergence verdict and the success curve."""
-    from agents.artifact import read_metadata
-    from agents.train import judge_convergence, read_curve
+    from crowdnav_mif.agents.artifact import read_metadata
+    from crowdnav_mif.agents.train import judge_convergence, read_curve
 
     rows = []
     for c in cfgs:
@@ -232,7 +233,7 @@ def convergence_table(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dic
 
 def ship(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[str]:
     """Copy the best seed of each (setup, density) by held-out train-split return."""
-    from agents.train import read_curve
+    from crowdnav_mif.agents.train import read_curve
 
     groups: dict[tuple[str, int], list[tuple[float, Path]]] = {}
     for c in cfgs:
@@ -256,7 +257,7 @@ def ship(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[str]:
 
 def eval_cells(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, Any]]:
     """Baseline cells (the runs' env without the forecast module) and one cell per model."""
-    from agents.benchmark import baseline_cell, model_cell
+    from crowdnav_mif.agents.benchmark import baseline_cell, model_cell
 
     base_env = {k: v for k, v in cfgs[0]["env"].items()
                 if k not in ("observation", "density", "split")}
@@ -274,7 +275,7 @@ def eval_cells(cfgs: list[dict[str, Any]], opts: GridOptions) -> list[dict[str, 
 
 def grid_reference(results: list[dict[str, Any]]) -> str:
     """The reference row of a training grid's paired table: ``PPO + none`` when trained."""
-    from agents.paired import REFERENCE
+    from crowdnav_mif.agents.paired import REFERENCE
 
     labels = {r["cell"]["label"] for r in results}
     return "PPO + none" if "PPO + none" in labels else REFERENCE
@@ -290,9 +291,10 @@ def run_training_grid(opts: GridOptions, engine: Engine | None = None, progress:
     Raises:
         GridError: a run or a benchmark cell failed (the rest finished and were kept).
     """
-    from agents.benchmark import markdown_rows, pooled_rows, run_grid, write_outputs
-    from agents.plots import plot_curves
-    from agents.train import read_curve
+    from crowdnav_mif.agents.benchmark import markdown_rows, pooled_rows, run_grid, write_outputs
+    from crowdnav_mif.agents.plots import plot_curves
+    from crowdnav_mif.agents.train import read_curve
+
     from crowdnav_mif.io import markdown_table
 
     say = say or _print

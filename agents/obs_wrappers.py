@@ -269,7 +269,7 @@ class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, n_headings: int = 16,
                  speeds: Sequence[float] = (0.5, 1.0)) -> None:
-        from agents.planner import MPCPlanner
+        from crowdnav_mif.agents.planner import MPCPlanner
 
         gym.utils.RecordConstructorArgs.__init__(self, n_headings=n_headings, speeds=speeds)
         super().__init__(env)

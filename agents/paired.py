@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.stats import N_BOOTSTRAP, paired_rows
+from crowdnav_mif.agents.stats import N_BOOTSTRAP, paired_rows
 
 #: the default reference row
 REFERENCE = "mpc + cv"

@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.stats import RATE_KEYS
+from crowdnav_mif.agents.stats import RATE_KEYS
 
 _RATE_NAMES = {"at_fault": "at-fault collision"}
 
@@ -78,7 +78,8 @@ def why_events(results: Sequence[Mapping[str, Any]]) -> tuple[list[dict[str, Any
 def paired_section(paired: Sequence[Mapping[str, Any]], reference: str,
                    missing: Sequence[int]) -> str:
     """The results.md section of the paired comparison."""
-    from agents.paired import paired_markdown_rows
+    from crowdnav_mif.agents.paired import paired_markdown_rows
+
     from crowdnav_mif.io import markdown_table
 
     head = (f"## Paired against `{reference}`\n\nEach row against the reference on the "
@@ -95,7 +96,8 @@ def paired_section(paired: Sequence[Mapping[str, Any]], reference: str,
 def why_section(events: Sequence[Mapping[str, Any]], missing_cells: int,
                 episodes: Mapping[tuple[str, int], int]) -> str:
     """The results.md section of the why-it-loses table."""
-    from agents.why import LAST_DECISIONS, NEAR_MISS_GAP, TURN_DEG, WINDOW_S, why_table
+    from crowdnav_mif.agents.why import LAST_DECISIONS, NEAR_MISS_GAP, TURN_DEG, WINDOW_S, why_table
+
     from crowdnav_mif.io import markdown_table
 
     head = (f"## Why rows lose: the pedestrian at each collision and near miss\n\n"
@@ -116,10 +118,11 @@ def why_section(events: Sequence[Mapping[str, Any]], missing_cells: int,
 def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
                   reference: str) -> dict[str, Path]:
     """Write every file of the module docstring; returns the written paths by name."""
-    from agents.benchmark import check_same_episodes, pooled_rows
-    from agents.paired import missing_reference, paired_by_density, write_table
-    from agents.plots import plot_rates, plot_trajectories
-    from agents.why import why_table
+    from crowdnav_mif.agents.benchmark import check_same_episodes, pooled_rows
+    from crowdnav_mif.agents.paired import missing_reference, paired_by_density, write_table
+    from crowdnav_mif.agents.plots import plot_rates, plot_trajectories
+    from crowdnav_mif.agents.why import why_table
+
     from crowdnav_mif.io import atomic_write, markdown_table, write_csv
 
     out = Path(out_dir)

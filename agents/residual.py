@@ -22,9 +22,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from crowdnav_mif.agents.planner import MPCPlanner
 from gymnasium import spaces
-
-from agents.planner import MPCPlanner
 
 
 class ResidualPlanner(gym.Wrapper, gym.utils.RecordConstructorArgs):

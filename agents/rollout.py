@@ -94,27 +94,27 @@ def make_env(
         kwargs["render_mode"] = render_mode
     env = gym.make(env_id, **kwargs)
     if expert is not None:
-        from agents.bc import PlannerExpert
+        from crowdnav_mif.agents.bc import PlannerExpert
 
         env = PlannerExpert(env, expert)
     if held_forecast:
-        from agents.obs_wrappers import HeldForecast
+        from crowdnav_mif.agents.obs_wrappers import HeldForecast
 
         env = HeldForecast(env)
     if residual:
-        from agents.residual import ResidualPlanner
+        from crowdnav_mif.agents.residual import ResidualPlanner
 
         env = ResidualPlanner(env, **dict(residual))
     if forecast_features:
-        from agents.obs_wrappers import ForecastFeatures
+        from crowdnav_mif.agents.obs_wrappers import ForecastFeatures
 
         env = ForecastFeatures(env)
     if planner_costs is not None:
-        from agents.obs_wrappers import PlannerCosts
+        from crowdnav_mif.agents.obs_wrappers import PlannerCosts
 
         env = PlannerCosts(env, **dict(planner_costs))
     if forecast_subset and "forecast" in env.observation_space.spaces:
-        from agents.obs_wrappers import ForecastSubset
+        from crowdnav_mif.agents.obs_wrappers import ForecastSubset
 
         env = ForecastSubset(env, **dict(forecast_subset))
     if drop_observations:
@@ -124,11 +124,11 @@ def make_env(
             raise ValueError(f"drop_observations: no entry '{unknown[0]}' (entries: {keys})")
         env = gym.wrappers.FilterObservation(env, [k for k in keys if k not in drop_observations])
     if goal_frame:
-        from agents.obs_wrappers import GoalFrame
+        from crowdnav_mif.agents.obs_wrappers import GoalFrame
 
         env = GoalFrame(env)
     if expert is not None:
-        from agents.bc import ExpertAction
+        from crowdnav_mif.agents.bc import ExpertAction
 
         env = ExpertAction(env)
     return EpisodeSeeds(env, seeds)
@@ -325,7 +325,7 @@ def crowd_provenance(env: gym.Env) -> dict[str, str]:
     if cached is None:
         import hashlib
 
-        from envs.cache_store import day_digest
+        from crowdnav_mif.envs.cache_store import day_digest
 
         h = hashlib.sha256()
         for day in crowd.days:
@@ -420,8 +420,8 @@ def load_policy(
         FileNotFoundError, agents.artifact.PolicyLoadError: no loadable model at ``path``.
         DataNotFoundError: the model needs the real data and none is configured.
     """
-    from agents.artifact import load_model, read_metadata
-    from agents.config import heldout_env_config, obs_options
+    from crowdnav_mif.agents.artifact import load_model, read_metadata
+    from crowdnav_mif.agents.config import heldout_env_config, obs_options
 
     meta = read_metadata(path)
     cfg = meta["config"]
@@ -449,7 +449,7 @@ def policy_setup(
     """
     if str(spec).endswith(".zip"):
         return load_policy(spec, env_config)
-    from agents.baselines import make_baseline
+    from crowdnav_mif.agents.baselines import make_baseline
 
     return PolicySetup(make_baseline(str(spec), **policy_kwargs), env_id,
                        dict(env_config or {}))
@@ -491,7 +491,7 @@ def record_episode(
         (the episode record without its frames, ``{"out", "frames", "steps", "info"}``
         with the episode-end metrics).
     """
-    from envs.recording import write_frames
+    from crowdnav_mif.envs.recording import write_frames
 
     env = setup.make_env(render_mode="rgb_array")
     try:

@@ -20,7 +20,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from agents.train import judge_convergence, latest_checkpoint, read_curve
+from crowdnav_mif.agents.train import judge_convergence, latest_checkpoint, read_curve
 
 
 def find_runs(folder: Path) -> list[Path]:

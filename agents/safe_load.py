@@ -34,7 +34,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from agents.artifact import PolicyLoadError
+from crowdnav_mif.agents.artifact import PolicyLoadError
 
 #: the environment variable that the CLI's ``--trust-pickle`` sets (read by worker processes)
 TRUST_ENV = "CROWDNAV_MIF_TRUST_PICKLE"
@@ -105,7 +105,7 @@ def check_entries(path: Path, data: Mapping[str, Any]) -> None:
 
 def policy_kwargs_of(config: Mapping[str, Any]) -> dict[str, Any]:
     """PPO's ``policy_kwargs``: ``ppo.policy_kwargs`` plus the configured features extractor."""
-    from agents.features import EXTRACTORS
+    from crowdnav_mif.agents.features import EXTRACTORS
 
     feat = config.get("features", {"type": "flat"})
     if feat["type"] not in EXTRACTORS:
@@ -136,8 +136,8 @@ def learning_rate_of(schedule: str, lr: float, final_fraction: float = 0.0) -> A
 
 def config_spaces(config: Mapping[str, Any]) -> tuple[Any, Any]:
     """(observation space, action space) of the env a recorded config describes."""
-    from agents.config import heldout_env_config, obs_options
-    from agents.rollout import make_env
+    from crowdnav_mif.agents.config import heldout_env_config, obs_options
+    from crowdnav_mif.agents.rollout import make_env
 
     env = make_env(str(config["env_id"]), heldout_env_config(config), **obs_options(config))
     try:
@@ -179,6 +179,9 @@ def custom_objects(config: Mapping[str, Any], observation_space: Any, action_spa
 
 
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+#: a class of this project recorded under its name before the install moved envs/ and agents/
+#: into crowdnav_mif (``<class 'agents.features.X'>``): the same class, read as its new name
+_OLD_MODULE = re.compile(r"(?<![\w.])(agents|envs)\.")
 #: parts of SB3's record that say nothing of the model (the pickle, a space's RNG state)
 _UNRECORDED = (":serialized:", "_np_random")
 
@@ -190,7 +193,7 @@ def _record(item: Any) -> Any:
     if isinstance(item, list):
         return [_record(v) for v in item]
     if isinstance(item, str):
-        return _ADDRESS.sub("", item)
+        return _OLD_MODULE.sub(r"crowdnav_mif.\1.", _ADDRESS.sub("", item))
     return item
 
 

@@ -36,11 +36,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from crowdnav_mif.agents.artifact import build_metadata, stamp_model, with_metadata
+from crowdnav_mif.agents.config import eval_env_config, obs_options, run_name, validate_env_configs
+from crowdnav_mif.agents.rollout import EpisodeSeeds, make_env  # noqa: F401  (public here too)
+from crowdnav_mif.agents.safe_load import learning_rate_of, policy_kwargs_of
 
-from agents.artifact import build_metadata, stamp_model, with_metadata
-from agents.config import eval_env_config, obs_options, run_name, validate_env_configs
-from agents.rollout import EpisodeSeeds, make_env  # noqa: F401  (public here too)
-from agents.safe_load import learning_rate_of, policy_kwargs_of
 from crowdnav_mif.io import atomic_write
 
 
@@ -149,10 +149,9 @@ VEC_ENVS = ("subproc", "dummy", "sharded")
 
 
 def _vec_env(config: Mapping[str, Any]):
+    from crowdnav_mif.agents.vec import ShardedVecEnv
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    from agents.vec import ShardedVecEnv
 
     tr = config["train"]
     n = int(tr["n_envs"])
@@ -264,7 +263,7 @@ def _resume_model(config: Mapping[str, Any], env: Any, run_dir: Path, tb: str | 
     Loaded like any policy (:func:`agents.artifact.load_model`: pickle-free, network digest
     checked), with the run's own config rebuilding SB3's serialised entries.
     """
-    from agents.artifact import load_model
+    from crowdnav_mif.agents.artifact import load_model
 
     for ckpt in checkpoints(run_dir):
         try:
@@ -467,7 +466,7 @@ def _warm_start(model: Any, config: Mapping[str, Any], run_dir: Path,
     """
     if not config.get("bc"):
         return
-    from agents.bc import warm_start
+    from crowdnav_mif.agents.bc import warm_start
 
     warm_start(model, config, run_dir, log)
     save_model_atomic(model, checkpoint_path(run_dir, 0), checkpoint_metadata(config, 0))
@@ -477,7 +476,7 @@ def _extra_callbacks(config: Mapping[str, Any], run_dir: Path) -> list[Any]:
     """The density curriculum (agents.curriculum) when configured."""
     if not config.get("curriculum"):
         return []
-    from agents.curriculum import make_curriculum
+    from crowdnav_mif.agents.curriculum import make_curriculum
 
     return [make_curriculum(config, run_dir)]
 

@@ -88,7 +88,7 @@ def classify_behaviour(path: np.ndarray, dt: float) -> dict[str, Any]:
 
 def probe_supported(env: gym.Env) -> bool:
     """Whether :class:`WhyProbe` can read ``env`` (the forum env; not the test stand-in)."""
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     return isinstance(env.unwrapped, CrowdNavForumEnv)
 

@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_train(sub: argparse._SubParsersAction) -> None:
-    from agents.config import CONFIG_DIR
+    from crowdnav_mif.agents.config import CONFIG_DIR
 
     shipped = ", ".join(sorted(f.stem for f in CONFIG_DIR.glob("*.yaml")))
     p = sub.add_parser(
@@ -223,8 +223,8 @@ def _register_training_grid(p: argparse.ArgumentParser) -> None:
 def _train(args: argparse.Namespace) -> int:
     import sys
 
-    from agents.config import load_agent_config
-    from agents.train import TrainingInterrupted, train
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.train import TrainingInterrupted, train
 
     assign = list(args.assign)
     for key, val in (("seed", args.seed), ("env.density", args.density),
@@ -257,8 +257,8 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from agents.evaluate import evaluate_model
-    from agents.stats import RATE_KEYS, summarize, summary_row
+    from crowdnav_mif.agents.evaluate import evaluate_model
+    from crowdnav_mif.agents.stats import RATE_KEYS, summarize, summary_row
 
     check_number("--episodes", args.episodes, 1)
     check_number("--seed-start", args.seed_start, 0)
@@ -291,8 +291,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _evaluate_baseline(args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict]:
-    from agents.baselines import BASELINES
-    from agents.benchmark import baseline_cell, planner_cell, run_cell
+    from crowdnav_mif.agents.baselines import BASELINES
+    from crowdnav_mif.agents.benchmark import baseline_cell, planner_cell, run_cell
 
     if args.model.endswith(".zip"):
         raise CLIError(f"no model file at {args.model}")
@@ -349,10 +349,11 @@ def _run_models(zips: list[Path]) -> list[Path]:
 
 
 def _find_models(paths: list[str] | None) -> list[Path]:
-    from agents.artifact import PolicyLoadError, read_metadata
+    from crowdnav_mif.agents.artifact import PolicyLoadError, read_metadata
+    from crowdnav_mif.agents.demo import POLICY_DIR
 
     if paths is None:
-        paths = [str(Path(__file__).resolve().parents[2] / "agents" / "policies")]
+        paths = [str(POLICY_DIR)]
     found: list[Path] = []
     for p in map(Path, paths):
         cand = _run_models(sorted(p.rglob("*.zip"))) if p.is_dir() else [p]
@@ -371,7 +372,7 @@ def _find_models(paths: list[str] | None) -> list[Path]:
 
 def _check_benchmark(args: argparse.Namespace) -> None:
     """The benchmark's arguments, checked before any cell or worker starts."""
-    from agents.baselines import BASELINES
+    from crowdnav_mif.agents.baselines import BASELINES
 
     check_names("--baselines", args.baselines, BASELINES)
     check_predictors("--planners", args.planners)
@@ -411,7 +412,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     args.out = "benchmark_out" if args.out is None else args.out
     _check_benchmark(args)
     engine = engine_of(args)
-    from agents.benchmark import (
+    from crowdnav_mif.agents.benchmark import (
         baseline_cell,
         markdown_rows,
         model_cell,
@@ -464,7 +465,7 @@ def _benchmark(args: argparse.Namespace) -> int:
 
 def _apply_sweep(args: argparse.Namespace) -> None:
     """``--sweep``: :data:`agents.benchmark.SWEEP`, narrowed by the flags given with it."""
-    from agents.benchmark import SWEEP
+    from crowdnav_mif.agents.benchmark import SWEEP
 
     args.densities = list(SWEEP["densities"]) if args.densities is None else args.densities
     args.episodes_by_density = {d: args.episodes or SWEEP["episodes"].get(d, 1000)
@@ -483,7 +484,7 @@ def _training_grid(args: argparse.Namespace) -> int:
 
     import yaml
 
-    from agents.grid import GridOptions, run_training_grid
+    from crowdnav_mif.agents.grid import GridOptions, run_training_grid
 
     try:
         eval_env = yaml.safe_load(args.eval_env) or {}
@@ -501,7 +502,7 @@ def _training_grid(args: argparse.Namespace) -> int:
         out="results/benchmark" if args.out is None else args.out, ship=args.ship,
         eval_env=eval_env,
         skip_train=args.skip_train, train_only=args.train_only, final=args.final)
-    from agents.baselines import BASELINES
+    from crowdnav_mif.agents.baselines import BASELINES
 
     check_names("--baselines", args.baselines, BASELINES)
     try:

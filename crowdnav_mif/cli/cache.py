@@ -89,7 +89,7 @@ def env_config_of(args: argparse.Namespace) -> dict[str, Any]:
     """The env config to build for: the setup's env, then --predictor / --predictor-config."""
     env: dict[str, Any] = {}
     if args.config is not None or args.assign:
-        from agents.config import load_agent_config
+        from crowdnav_mif.agents.config import load_agent_config
 
         env = dict(load_agent_config(args.config, assignments=args.assign)["env"])
     obs = dict(env.get("observation", {}))
@@ -124,7 +124,7 @@ def _build(args: argparse.Namespace) -> int:
 
         raise CLIError(f"no Edinburgh track files in {resolve_data_dir(env.get('data'))}. "
                        f"{HOW_TO_GET_DATA}")
-    from envs.cache_jobs import plan_jobs, run_jobs
+    from crowdnav_mif.envs.cache_jobs import plan_jobs, run_jobs
 
     splits = list(dict.fromkeys(args.split))
     jobs = plan_jobs(env, splits, args.days)
@@ -161,7 +161,7 @@ def _stderr(line: str) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from envs.cache_store import forecasts_dir, list_caches
+    from crowdnav_mif.envs.cache_store import forecasts_dir, list_caches
 
     rows = list_caches(verify_files=args.verify)
     if args.json:
@@ -175,7 +175,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _clear(args: argparse.Namespace) -> int:
-    from envs.cache_store import clear_caches, forecasts_dir
+    from crowdnav_mif.envs.cache_store import clear_caches, forecasts_dir
 
     removed = clear_caches(args.predictor, args.days)
     if args.json:

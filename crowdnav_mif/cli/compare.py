@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _episodes_file(arg: str) -> Path:
-    from agents.paired import episodes_path
+    from crowdnav_mif.agents.paired import episodes_path
 
     p = Path(arg)
     path = episodes_path(p) if p.is_dir() else p
@@ -47,7 +47,7 @@ def _episodes_file(arg: str) -> Path:
 
 
 def _why_file(arg: str, episodes: Path) -> Path:
-    from agents.paired import episodes_path
+    from crowdnav_mif.agents.paired import episodes_path
 
     path = Path(arg) if arg else episodes_path(episodes.parent, "why")
     if not path.is_file():
@@ -57,7 +57,7 @@ def _why_file(arg: str, episodes: Path) -> Path:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from agents.paired import (
+    from crowdnav_mif.agents.paired import (
         missing_reference,
         paired_by_density,
         paired_markdown_rows,
@@ -91,8 +91,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _why_rows(args: argparse.Namespace, episodes: Path, records: list[dict[str, str]],
               densities: list[int]) -> list[dict[str, object]]:
-    from agents.paired import read_table
-    from agents.why import why_table
+    from crowdnav_mif.agents.paired import read_table
+    from crowdnav_mif.agents.why import why_table
 
     events = [e for e in read_table(_why_file(args.why, episodes))
               if int(e["density"]) in densities]

@@ -93,7 +93,7 @@ def _data_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, An
 
 
 def _comparison_step(args: argparse.Namespace, out: Path, quiet: bool) -> dict[str, Any]:
-    from agents.demo import run_demo
+    from crowdnav_mif.agents.demo import run_demo
 
     if args.skip_comparison:
         _say("\n== 2. the mpc planner with CV forecasts on held-out episodes", quiet)

@@ -57,8 +57,8 @@ def _env_config(args: argparse.Namespace) -> dict[str, Any]:
 
 def _setup(args: argparse.Namespace) -> Any:
     """The policy and its env (agents.rollout): a model zip or a baseline by name."""
-    from agents.artifact import PolicyLoadError
-    from agents.rollout import policy_setup
+    from crowdnav_mif.agents.artifact import PolicyLoadError
+    from crowdnav_mif.agents.rollout import policy_setup
     from crowdnav_mif.paths import DataNotFoundError
 
     name, cfg = args.policy, _env_config(args)
@@ -83,7 +83,7 @@ def _setup(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Record the episode and report where it went."""
-    from agents.rollout import record_episode
+    from crowdnav_mif.agents.rollout import record_episode
 
     if not args.out.lower().endswith((".gif", ".mp4")):
         raise CLIError(f"--out must end in .gif or .mp4, got {args.out}")

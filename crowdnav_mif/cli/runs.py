@@ -109,7 +109,7 @@ def _register_ship_weights(sub: argparse._SubParsersAction) -> None:
 
 
 def _runs_status(args: argparse.Namespace) -> int:
-    from agents.runs_status import find_runs, keep_files, markdown, run_status
+    from crowdnav_mif.agents.runs_status import find_runs, keep_files, markdown, run_status
 
     runs = find_runs(args.folder)
     if not runs:
@@ -129,7 +129,7 @@ def _runs_status(args: argparse.Namespace) -> int:
 
 
 def _forecast_swap(args: argparse.Namespace) -> int:
-    from agents.forecast_swap import run_swap
+    from crowdnav_mif.agents.forecast_swap import run_swap
 
     check_number("--density", args.density, 1)
     check_number("--episodes", args.episodes, 1)

@@ -34,7 +34,7 @@ def add_trust_flag(parser: argparse.ArgumentParser) -> None:
 @contextlib.contextmanager
 def trust_scope(args: argparse.Namespace) -> Iterator[None]:
     """``$CROWDNAV_MIF_TRUST_PICKLE=1`` while a command with ``--trust-pickle`` runs."""
-    from agents.safe_load import TRUST_ENV
+    from crowdnav_mif.agents.safe_load import TRUST_ENV
 
     if not getattr(args, "trust_pickle", False):
         yield
@@ -71,7 +71,7 @@ def check_out(out: str | Path, cells: Sequence[Mapping[str, Any]], cache: str | 
     """
     if overwrite or cache is not None:
         return
-    from agents.benchmark import cell_key
+    from crowdnav_mif.agents.benchmark import cell_key
 
     folder = Path(out) / "cells"
     if not folder.is_dir():

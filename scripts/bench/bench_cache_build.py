@@ -46,7 +46,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 def day_subset(day: str, tracks: int) -> tuple[Any, np.ndarray, Any]:
     """The day's replay, the first ``tracks`` test-split track indices, the env's spec."""
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     env = CrowdNavForumEnv({"days": [day], "split": "test",
                             "observation": {"predictor": "mif-wlstm"}})
@@ -56,8 +56,9 @@ def day_subset(day: str, tracks: int) -> tuple[Any, np.ndarray, Any]:
 
 def build_once(day: Any, members: np.ndarray, spec: Any, config: dict[str, Any]) -> dict:
     """One batched build; CPU and wall seconds, motion-model rows are not counted."""
+    from crowdnav_mif.envs.cache_build import build_day_cache
+
     from crowdnav_mif.predictors import make_predictor
-    from envs.cache_build import build_day_cache
 
     pred = make_predictor("mif-wlstm", **config)
     c0, t0 = time.process_time(), time.perf_counter()

@@ -58,8 +58,8 @@ def run_steps(env: gym.Env, n: int, seed: int = 0) -> dict[str, float]:
     after one untimed warm-up episode on ``seed`` (the first reset's one-off work); the
     last episode is finished, so slightly more than ``n`` steps are timed.
     """
-    from agents.baselines import RandomPolicy
-    from agents.rollout import run_episode
+    from crowdnav_mif.agents.baselines import RandomPolicy
+    from crowdnav_mif.agents.rollout import run_episode
 
     policy = RandomPolicy(seed)
     run_episode(env, policy, seed)

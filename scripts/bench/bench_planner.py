@@ -20,8 +20,7 @@ import sys
 import time
 
 import numpy as np
-
-from agents.planner import MPCPlanner
+from crowdnav_mif.agents.planner import MPCPlanner
 
 
 def synthetic_obs(rng: np.random.Generator, k: int, n: int, h: int) -> dict[str, np.ndarray]:

@@ -44,8 +44,8 @@ def run_steps(env: gym.Env, n: int, seed: int = 0, policy: Any = None) -> dict[s
     ``agents.rollout.run_episode`` on seeds ``seed + 1, seed + 2, ...`` after one untimed
     warm-up episode on ``seed``; resets are timed, and the last episode is finished.
     """
-    from agents.baselines import RandomPolicy
-    from agents.rollout import run_episode
+    from crowdnav_mif.agents.baselines import RandomPolicy
+    from crowdnav_mif.agents.rollout import run_episode
 
     policy = policy or RandomPolicy(seed)
     run_episode(env, policy, seed)
@@ -66,7 +66,7 @@ def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
     days = args.days.split(",") if args.days else None
     policy = None
     if args.policy == "straight":
-        from agents.baselines import StraightToGoal
+        from crowdnav_mif.agents.baselines import StraightToGoal
 
         policy = StraightToGoal()
     rows = []
@@ -90,7 +90,7 @@ def speed(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 
 def _episode(env: gym.Env, policy: Any, seed: int) -> dict[str, Any]:
-    from agents.rollout import run_episode
+    from crowdnav_mif.agents.rollout import run_episode
 
     rec = run_episode(env, policy, seed)
     u = env.unwrapped
@@ -101,7 +101,7 @@ def _episode(env: gym.Env, policy: Any, seed: int) -> dict[str, Any]:
 
 def yields(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Success, collision and deviation statistics per (mode, policy)."""
-    from agents.baselines import Stay, StraightToGoal
+    from crowdnav_mif.agents.baselines import Stay, StraightToGoal
 
     days = args.days.split(",") if args.days else None
     rows = []

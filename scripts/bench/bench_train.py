@@ -20,10 +20,9 @@ import tempfile
 import time
 from typing import Any
 
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import train
 from stable_baselines3.common.callbacks import BaseCallback
-
-from agents.config import load_agent_config
-from agents.train import train
 
 
 class PhaseTimer(BaseCallback):

@@ -65,10 +65,11 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+
     from crowdnav_mif.data import load_dataset
     from crowdnav_mif.data.synthetic import generate_day
     from crowdnav_mif.data.types import Dataset
-    from envs.crowdnav_env import CrowdNavForumEnv
 
     rows = []
     if not args.no_real:

@@ -45,8 +45,7 @@ class _ScoringStay:
 def errors(predictor: str, episodes: int, density: int) -> dict[str, Any]:
     """Per age bin: mean top-1 and expected errors [m] at :data:`HORIZONS`, and counts."""
     import torch
-
-    from agents.rollout import make_env, run_episodes
+    from crowdnav_mif.agents.rollout import make_env, run_episodes
 
     torch.set_num_threads(1)
     env = make_env("CrowdNavForum-v0", {

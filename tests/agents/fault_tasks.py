@@ -27,7 +27,7 @@ import sys
 import gymnasium as gym
 from stable_baselines3 import PPO
 from standin_env import STANDIN
-from agents.train import save_model_atomic
+from crowdnav_mif.agents.train import save_model_atomic
 model = PPO("MultiInputPolicy", gym.make(STANDIN), n_steps=64, batch_size=64, seed=0,
             policy_kwargs={"net_arch": [64, 64]})
 try:
@@ -43,9 +43,9 @@ import sys
 sys.path.insert(0, sys.argv[1])
 from conftest import make_tracks
 from crowdnav_mif.predictors import make_predictor
-from envs.cache_store import cache_path, load_or_build
-from envs.crowd import DayReplay
-from envs.forecast_frame import ForecastSpec
+from crowdnav_mif.envs.cache_store import cache_path, load_or_build
+from crowdnav_mif.envs.crowd import DayReplay
+from crowdnav_mif.envs.forecast_frame import ForecastSpec
 day = DayReplay("T3", make_tracks(30, "T3", seed=5, duration=1200))
 pred, spec = make_predictor("cv"), ForecastSpec()
 print(cache_path(day, pred, spec))
@@ -63,8 +63,8 @@ import json, sys
 from pathlib import Path
 import ray
 from ray.cluster_utils import Cluster
-import agents.benchmark as bench
-from agents.benchmark import baseline_cell, cell_key, run_grid
+import crowdnav_mif.agents.benchmark as bench
+from crowdnav_mif.agents.benchmark import baseline_cell, cell_key, run_grid
 from crowdnav_mif.engine import Engine, GridError
 from standin_env import STANDIN
 

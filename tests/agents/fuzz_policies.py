@@ -20,9 +20,8 @@ from byte_corruption import KINDS, corrupt_bytes
 
 def standin_config(**ppo: object) -> dict:
     """A recorded agent config for a small PPO on the stand-in env (SB3's defaults)."""
+    from crowdnav_mif.agents.config import default_config
     from standin_env import STANDIN
-
-    from agents.config import default_config
 
     cfg = default_config()
     cfg.update(env_id=STANDIN, env={})

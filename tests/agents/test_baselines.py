@@ -3,11 +3,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from crowdnav_mif.agents.baselines import ORCAPolicy, StraightToGoal, make_baseline
+from crowdnav_mif.agents.evaluate import run_episodes
+from crowdnav_mif.agents.stats import summarize
 from standin_env import Scene
-
-from agents.baselines import ORCAPolicy, StraightToGoal, make_baseline
-from agents.evaluate import run_episodes
-from agents.stats import summarize
 
 
 def _head_on() -> Scene:

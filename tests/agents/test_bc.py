@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from crowdnav_mif.agents.planner import MPCPlanner
+from crowdnav_mif.agents.rollout import make_env
 
-from agents.planner import MPCPlanner
-from agents.rollout import make_env
 from crowdnav_mif.config import ConfigError
 
 ENV = "CrowdNavForum-v0"
@@ -57,9 +57,8 @@ def test_expert_labels_of_the_residual_on_its_own_planner_are_zero() -> None:
 
 
 def test_collect_keeps_each_states_own_label_and_return() -> None:
+    from crowdnav_mif.agents.bc import _returns, collect
     from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from agents.bc import _returns, collect
 
     assert _returns([1.0, 0.0, 2.0], 0.5) == pytest.approx([1.5, 1.0, 2.0])
     venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, goal_frame=True)])
@@ -87,7 +86,7 @@ def test_collect_keeps_each_states_own_label_and_return() -> None:
 
 
 def _tiny(tmp_path, **over):
-    from agents.config import load_agent_config
+    from crowdnav_mif.agents.config import load_agent_config
 
     cfg = {"env": CV, "ppo": {"n_steps": 32, "batch_size": 32, "n_epochs": 1,
                               "policy_kwargs": {"net_arch": [32, 32]}},
@@ -100,10 +99,9 @@ def _tiny(tmp_path, **over):
 
 
 def _planner_mse(model, cfg, seed: int) -> float:
+    from crowdnav_mif.agents.bc import collect
+    from crowdnav_mif.agents.config import obs_options
     from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from agents.bc import collect
-    from agents.config import obs_options
 
     venv = DummyVecEnv([lambda: make_env(ENV, CV, expert={}, **obs_options(cfg))])
     venv.seed(seed)
@@ -115,11 +113,10 @@ def _planner_mse(model, cfg, seed: int) -> float:
 
 def test_cloned_policy_reproduces_the_planner_on_new_episodes(tmp_path) -> None:
     """BC only (no PPO steps): the saved model acts as the planner on unseen episodes."""
+    from crowdnav_mif.agents.artifact import load_model
+    from crowdnav_mif.agents.config import obs_options
+    from crowdnav_mif.agents.train import train
     from stable_baselines3 import PPO
-
-    from agents.artifact import load_model
-    from agents.config import obs_options
-    from agents.train import train
 
     cfg = _tiny(tmp_path, bc={"episodes": 12, "epochs": 60, "value_epochs": 2})
     res = train(cfg, out_dir=tmp_path, log=lambda m: None)
@@ -134,10 +131,10 @@ def test_cloned_policy_reproduces_the_planner_on_new_episodes(tmp_path) -> None:
 
 
 def test_bc_plus_ppo_saves_a_step0_checkpoint_and_reloads(tmp_path) -> None:
-    from agents.artifact import load_model
-    from agents.config import obs_options
-    from agents.rollout import SB3Policy, run_episode
-    from agents.train import checkpoint_path, train
+    from crowdnav_mif.agents.artifact import load_model
+    from crowdnav_mif.agents.config import obs_options
+    from crowdnav_mif.agents.rollout import SB3Policy, run_episode
+    from crowdnav_mif.agents.train import checkpoint_path, train
 
     cfg = _tiny(tmp_path, bc={"episodes": 3, "epochs": 2, "value_epochs": 1,
                               "dagger_rounds": 1, "dagger_episodes": 2},
@@ -156,7 +153,7 @@ def test_bc_plus_ppo_saves_a_step0_checkpoint_and_reloads(tmp_path) -> None:
 
 
 def test_bc_config_errors_name_the_key() -> None:
-    from agents.config import load_agent_config
+    from crowdnav_mif.agents.config import load_agent_config
 
     with pytest.raises(ConfigError, match="unknown key 'episodez' in agent config bc"):
         load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
@@ -167,11 +164,10 @@ def test_bc_config_errors_name_the_key() -> None:
 
 
 def test_curriculum_raises_the_density_on_the_standin_env(tmp_path, standin_path) -> None:
+    from crowdnav_mif.agents.curriculum import DensityCurriculum
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from agents.curriculum import DensityCurriculum
 
     venv = DummyVecEnv([lambda: make_env(standin_path, {})] * 2)
     model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=8, seed=0)
@@ -210,7 +206,7 @@ def test_env_set_density_checks_its_value() -> None:
 
 
 def test_planner_costs_see_a_pedestrian_on_the_way_to_the_goal() -> None:
-    from agents.obs_wrappers import PlannerCosts
+    from crowdnav_mif.agents.obs_wrappers import PlannerCosts
 
     env = make_env(ENV, CV, planner_costs={}, goal_frame=True)
     obs, _ = env.reset(seed=1)

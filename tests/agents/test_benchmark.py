@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-
-from agents.benchmark import (
+from crowdnav_mif.agents.benchmark import (
     baseline_cell,
     check_same_episodes,
     model_cell,
@@ -15,9 +14,10 @@ from agents.benchmark import (
     run_grid,
     write_outputs,
 )
-from agents.config import load_agent_config
-from agents.paired import read_table
-from agents.train import train
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.paired import read_table
+from crowdnav_mif.agents.train import train
+
 from crowdnav_mif.cli import main
 
 
@@ -109,7 +109,7 @@ def test_cli_benchmark_json(tiny_models, standin_path, tmp_path, capsys):
 def test_demo_compares_shipped_policies_and_records_a_gif(tiny_models, standin_path, tmp_path):
     import shutil
 
-    from agents.demo import run_demo, shipped_policies
+    from crowdnav_mif.agents.demo import run_demo, shipped_policies
 
     ship = tmp_path / "policies"
     ship.mkdir()
@@ -126,7 +126,7 @@ def test_demo_compares_shipped_policies_and_records_a_gif(tiny_models, standin_p
     # the rule: the shown row's first successful seed of the table's episodes
     g = doc["gif"]
     assert g["policy"] == "PPO + mif-wlstm"
-    from agents.benchmark import model_cell, run_cell
+    from crowdnav_mif.agents.benchmark import model_cell, run_cell
 
     model = next(m for m in shipped_policies(ship)
                  if model_cell(m, 1)["observation"] == "mif-wlstm")
@@ -138,7 +138,7 @@ def test_demo_compares_shipped_policies_and_records_a_gif(tiny_models, standin_p
 
 
 def test_demo_shows_the_planner_first_by_its_rule(tiny_models, standin_path, tmp_path):
-    from agents.demo import run_demo
+    from crowdnav_mif.agents.demo import run_demo
 
     doc = run_demo(tmp_path, episodes=3, density=2, baselines=("straight", "stay"),
                    workers=1, policy_dir=None, planners=())
@@ -151,6 +151,6 @@ def test_demo_shows_the_planner_first_by_its_rule(tiny_models, standin_path, tmp
 
 
 def read_name(model):
-    from agents.artifact import read_metadata
+    from crowdnav_mif.agents.artifact import read_metadata
 
     return read_metadata(model)["config"]["name"]

@@ -1,8 +1,7 @@
 from __future__ import annotations
 
 import pytest
-
-from agents.config import (
+from crowdnav_mif.agents.config import (
     CONFIG_DIR,
     ConfigError,
     default_config,
@@ -81,8 +80,8 @@ def test_agent_config_values_are_checked_before_training(assign, msg):
 def test_env_configs_are_checked_in_the_parent(tmp_path, assign, msg):
     import re
 
-    from agents.config import validate_env_configs
-    from agents.train import train
+    from crowdnav_mif.agents.config import validate_env_configs
+    from crowdnav_mif.agents.train import train
 
     cfg = load_agent_config("ppo_cv", assignments=[assign])
     with pytest.raises(ConfigError, match=re.escape(msg)):
@@ -93,7 +92,7 @@ def test_env_configs_are_checked_in_the_parent(tmp_path, assign, msg):
 
 
 def test_shipped_configs_pass_the_checks():
-    from agents.config import CONFIG_DIR, validate_env_configs
+    from crowdnav_mif.agents.config import CONFIG_DIR, validate_env_configs
 
     for f in sorted(CONFIG_DIR.glob("*.yaml")):
         validate_env_configs(load_agent_config(f))

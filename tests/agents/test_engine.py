@@ -11,11 +11,11 @@ import json
 import sys
 
 import pytest
+from crowdnav_mif.agents.benchmark import baseline_cell, cell_key, model_cell, run_grid
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import train
 from standin_env import STANDIN
 
-from agents.benchmark import baseline_cell, cell_key, model_cell, run_grid
-from agents.config import load_agent_config
-from agents.train import train
 from crowdnav_mif.cli import main
 from crowdnav_mif.engine import RAY_MISSING, Engine, EngineError, GridError
 
@@ -52,7 +52,7 @@ def test_ray_gives_the_records_of_the_local_pool(ray_session, tiny_model, standi
 
 def test_an_interrupted_ray_grid_resumes_from_its_finished_cells(
         ray_session, tiny_model, standin_path, tmp_path, monkeypatch):
-    import agents.benchmark as bench
+    import crowdnav_mif.agents.benchmark as bench
 
     cells = _cells(tiny_model)
     store = bench._store

@@ -6,8 +6,8 @@ import re
 from pathlib import Path
 
 import pytest
+from crowdnav_mif.agents.evaluate import evaluate_model, require_training_data
 
-from agents.evaluate import evaluate_model, require_training_data
 from crowdnav_mif.cli import main
 from crowdnav_mif.paths import DataNotFoundError
 

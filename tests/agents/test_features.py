@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from crowdnav_mif.agents.features import EgoAttentionExtractor
 from gymnasium import spaces
-
-from agents.features import EgoAttentionExtractor
 
 K, N, H = 5, 2, 3
 
@@ -75,11 +74,10 @@ def test_heads_must_divide_hidden() -> None:
 
 
 def test_attention_policy_trains_saves_and_loads(tmp_path) -> None:
+    from crowdnav_mif.agents.artifact import load_model
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.train import train
     from standin_env import STANDIN, for_standin
-
-    from agents.artifact import load_model
-    from agents.config import load_agent_config
-    from agents.train import train
 
     cfg = load_agent_config("ppo_cv", overrides={
         "env_id": STANDIN, "env": {"observation": {"predictor": "cv"}, "density": 1},

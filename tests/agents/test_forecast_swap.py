@@ -6,9 +6,8 @@ import csv
 
 import numpy as np
 import pytest
-
-from agents.obs_wrappers import ForecastFeatures, HeldForecast, closest_approach
-from agents.rollout import make_env
+from crowdnav_mif.agents.obs_wrappers import ForecastFeatures, HeldForecast, closest_approach
+from crowdnav_mif.agents.rollout import make_env
 
 ENV = "CrowdNavForum-v0"
 SYNTH_CV = {"density": 3, "observation": {"predictor": "cv", "forecast_mode": "online"}}
@@ -64,15 +63,15 @@ def test_held_forecast_needs_a_forecast() -> None:
 
 @pytest.fixture(scope="module")
 def tiny_cv_model(tmp_path_factory):
-    from agents.config import load_agent_config
-    from agents.train import train
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.train import train
 
     cfg = load_agent_config("ppo_cv", overrides=TINY)
     return train(cfg, out_dir=tmp_path_factory.mktemp("runs")).final_model
 
 
 def test_swapped_setup_sets_the_source(tiny_cv_model) -> None:
-    from agents.forecast_swap import swapped_setup
+    from crowdnav_mif.agents.forecast_swap import swapped_setup
 
     own = swapped_setup(tiny_cv_model, "own", 1).make_env()
     assert own.unwrapped.config["observation"]["predictor"] == "cv"
@@ -89,7 +88,8 @@ def test_swapped_setup_sets_the_source(tiny_cv_model) -> None:
 
 
 def test_command_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_path, capsys):
-    from agents.evaluate import evaluate_model
+    from crowdnav_mif.agents.evaluate import evaluate_model
+
     from crowdnav_mif.cli import main
 
     out = tmp_path / "swap"
@@ -116,9 +116,9 @@ def test_command_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_pat
 
 
 def test_swap_refuses_a_policy_without_forecast(tmp_path) -> None:
-    from agents.config import load_agent_config
-    from agents.forecast_swap import swapped_setup
-    from agents.train import train
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.forecast_swap import swapped_setup
+    from crowdnav_mif.agents.train import train
 
     cfg = load_agent_config("ppo_none", overrides={
         "env": {"density": 1},
@@ -135,10 +135,10 @@ def test_swap_refuses_a_policy_without_forecast(tmp_path) -> None:
 
 def test_held_forecast_trains_and_is_labelled(tmp_path) -> None:
     """The ablation setup: a forecast layout without its information, trained and reloaded."""
-    from agents.benchmark import model_label
-    from agents.config import ConfigError, load_agent_config, obs_options
-    from agents.rollout import load_policy
-    from agents.train import train
+    from crowdnav_mif.agents.benchmark import model_label
+    from crowdnav_mif.agents.config import ConfigError, load_agent_config, obs_options
+    from crowdnav_mif.agents.rollout import load_policy
+    from crowdnav_mif.agents.train import train
 
     with pytest.raises(ConfigError, match="'held_forecast' must be true or false"):
         load_agent_config("ppo_cv", overrides={"held_forecast": "yes"})

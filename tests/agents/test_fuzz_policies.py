@@ -5,10 +5,9 @@ from __future__ import annotations
 import fuzz_policies
 import gymnasium as gym
 import pytest
+from crowdnav_mif.agents.artifact import META_ENTRY, PolicyLoadError, load_model, stamp_model
 from fuzz_policies import standin_config
 from standin_env import STANDIN
-
-from agents.artifact import META_ENTRY, PolicyLoadError, load_model, stamp_model
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
+from crowdnav_mif.agents.grid import SETUP_CONFIG, GridOptions
 from standin_env import STANDIN
 
-from agents.grid import SETUP_CONFIG, GridOptions
 from crowdnav_mif.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -21,7 +21,7 @@ TINY = ["--setups", "none", "--seeds", "0", "1", "--densities", "2", "--steps", 
 
 
 def test_setups_name_shipped_configs():
-    from agents.config import resolve_config_path
+    from crowdnav_mif.agents.config import resolve_config_path
 
     assert all(resolve_config_path(c).is_file() for c in SETUP_CONFIG.values())
     with pytest.raises(ValueError, match="unknown setup 'nope' \\(known: none, cv, "):
@@ -59,7 +59,7 @@ def test_mode_flags_are_checked(capsys):
 
 
 def test_training_resources_come_from_the_config():
-    from agents.grid import training_resources
+    from crowdnav_mif.agents.grid import training_resources
 
     def res(**over):
         cfg = {"train": {"n_envs": 4, "vec_env": "subproc", "torch_threads": 1},

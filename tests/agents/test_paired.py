@@ -8,9 +8,14 @@ import json
 import math
 
 import pytest
+from crowdnav_mif.agents.paired import paired_by_density, read_table, write_table
+from crowdnav_mif.agents.stats import (
+    mcnemar_p,
+    pair_episodes,
+    paired_bootstrap_diff,
+    paired_outcome,
+)
 
-from agents.paired import paired_by_density, read_table, write_table
-from agents.stats import mcnemar_p, pair_episodes, paired_bootstrap_diff, paired_outcome
 from crowdnav_mif.cli import main
 
 

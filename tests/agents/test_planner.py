@@ -6,13 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from crowdnav_mif.agents.baselines import StraightToGoal, make_baseline
+from crowdnav_mif.agents.benchmark import check_same_episodes, planner_cell, pooled_rows, run_grid
+from crowdnav_mif.agents.planner import MPCPlanner
+from crowdnav_mif.envs.crowd import ReplayCrowd
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
-from agents.baselines import StraightToGoal, make_baseline
-from agents.benchmark import check_same_episodes, planner_cell, pooled_rows, run_grid
-from agents.planner import MPCPlanner
 from crowdnav_mif.data.types import Track
-from envs.crowd import ReplayCrowd
-from envs.crowdnav_env import CrowdNavForumEnv
 
 
 def _head_on_env(predictor: str) -> tuple[CrowdNavForumEnv, float]:
@@ -87,14 +87,14 @@ def test_planner_cells_on_the_forum(data_dir, tmp_path, monkeypatch):
     def no_run(cell):
         raise AssertionError("a cached cell ran again")
 
-    monkeypatch.setattr("agents.benchmark.run_cell", no_run)
+    monkeypatch.setattr("crowdnav_mif.agents.benchmark.run_cell", no_run)
     again = run_grid(cells, workers=1, progress=False, cache=tmp_path)
     assert json.dumps([r["records"] for r in again]) == json.dumps([r["records"] for r in results])
 
 
 
 def test_split_cell_pools_back_into_one_row(standin_path):
-    from agents.benchmark import baseline_cell, run_cell, split_cell
+    from crowdnav_mif.agents.benchmark import baseline_cell, run_cell, split_cell
 
     cell = baseline_cell("straight", 2, 5, standin_path, record_trajectories=1)
     parts = split_cell(cell, 2)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from agents.benchmark import baseline_cell, check_same_episodes, model_cell, run_cell
-from agents.config import load_agent_config
-from agents.evaluate import END_KEYS, evaluate_model
-from agents.train import train
+from crowdnav_mif.agents.benchmark import baseline_cell, check_same_episodes, model_cell, run_cell
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.evaluate import END_KEYS, evaluate_model
+from crowdnav_mif.agents.train import train
 
 pytestmark = pytest.mark.realdata
 
@@ -51,9 +50,8 @@ def test_ci_sized_ppo_trains_saves_and_evaluates_on_the_forum(data_dir, tmp_path
 
 def test_forecast_subset_keeps_top_intentions_and_points(data_dir):
     import numpy as np
-
-    from agents.config import load_agent_config, obs_options
-    from agents.train import make_env
+    from crowdnav_mif.agents.config import load_agent_config, obs_options
+    from crowdnav_mif.agents.train import make_env
 
     cfg = load_agent_config("ppo_oracle", overrides={"env": _env(data_dir, "oracle")})
     small = make_env(cfg["env_id"], cfg["env"], **{**obs_options(cfg), "goal_frame": False})
@@ -72,9 +70,8 @@ def test_forecast_subset_keeps_top_intentions_and_points(data_dir):
 
 def test_goal_frame_constant_forward_action_is_straight_to_goal(data_dir):
     import numpy as np
-
-    from agents.baselines import StraightToGoal
-    from agents.train import make_env
+    from crowdnav_mif.agents.baselines import StraightToGoal
+    from crowdnav_mif.agents.train import make_env
 
     cfg = _env(data_dir, "oracle")
     framed = make_env("CrowdNavForum-v0", cfg, goal_frame=True, drop_observations=["belief"],

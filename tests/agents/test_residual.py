@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from agents.obs_wrappers import ForecastFeatures, closest_approach
-from agents.planner import MPCPlanner
-from agents.residual import ResidualPlanner
-from agents.rollout import make_env
+from crowdnav_mif.agents.obs_wrappers import ForecastFeatures, closest_approach
+from crowdnav_mif.agents.planner import MPCPlanner
+from crowdnav_mif.agents.residual import ResidualPlanner
+from crowdnav_mif.agents.rollout import make_env
 
 ENV = "CrowdNavForum-v0"
 SYNTH_CV = {"density": 1, "observation": {"predictor": "cv", "forecast_mode": "online"}}
@@ -102,10 +101,10 @@ def test_residual_rejects_bad_scale() -> None:
 
 
 def test_residual_policy_trains_saves_and_loads(tmp_path) -> None:
-    from agents.artifact import load_model
-    from agents.config import load_agent_config
-    from agents.rollout import load_policy, run_episode
-    from agents.train import train
+    from crowdnav_mif.agents.artifact import load_model
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.rollout import load_policy, run_episode
+    from crowdnav_mif.agents.train import train
 
     cfg = load_agent_config("ppo_cv", overrides={
         "env": {"density": 1, "split": "train", "observation": {"forecast_mode": "online"}},
@@ -144,9 +143,9 @@ def _wrappers(env) -> list:
                                   "ppo_residual_none", "ppo_residual_oracle"])
 def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
     """Each shipped setup of the prediction-aware table trains and loads (synthetic crowd)."""
-    from agents.artifact import load_model
-    from agents.config import load_agent_config
-    from agents.train import train
+    from crowdnav_mif.agents.artifact import load_model
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.train import train
 
     cfg = load_agent_config(name, overrides={
         "env": {"density": 1, "observation": {"forecast_mode": "online"}},
@@ -173,7 +172,7 @@ def test_ci_sized_training_run_of_each_new_setup(tmp_path, name) -> None:
 
 
 def test_table_labels_name_residual_and_reward_control() -> None:
-    from agents.benchmark import model_label
+    from crowdnav_mif.agents.benchmark import model_label
 
     reward = {"env": {"rewards": {"prediction_intrusion": -20.0}}}
     assert model_label(reward, "cv") == "PPO + cv"

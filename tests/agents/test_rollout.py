@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crowdnav_mif.agents.benchmark import baseline_cell, model_cell, run_cell
+from crowdnav_mif.agents.evaluate import evaluate_model
+from crowdnav_mif.agents.rollout import load_policy, policy_setup, record_episode, run_episode
 
-from agents.benchmark import baseline_cell, model_cell, run_cell
-from agents.evaluate import evaluate_model
-from agents.rollout import load_policy, policy_setup, record_episode, run_episode
 from crowdnav_mif.cli import main
 
 POLICIES = Path(__file__).resolve().parents[2] / "agents" / "policies"
@@ -84,7 +84,7 @@ def test_shipped_policy_same_record_in_every_caller(data_dir, tmp_path, monkeypa
     rec, doc = record_episode(tmp_path / "ep.gif", load_policy(model), seed=seed)
     _same(ev.as_row(), cell)
     _same(rec.as_row(), cell)
-    from agents.demo import record_gif
+    from crowdnav_mif.agents.demo import record_gif
 
     gif = record_gif(model, tmp_path / "demo.gif", seed=seed)
     assert gif["frames"] == doc["frames"] and gif["success"] == rec.success

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import train
 from standin_env import STANDIN, for_standin
 
-from agents.config import load_agent_config
-from agents.train import train
 from crowdnav_mif.cli import main
 
 

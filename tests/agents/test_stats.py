@@ -3,8 +3,7 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from agents.stats import (
+from crowdnav_mif.agents.stats import (
     clopper_pearson_interval,
     mean_interval,
     summarize,

@@ -6,11 +6,11 @@ import json
 import zipfile
 
 import pytest
+from crowdnav_mif.agents.artifact import META_ENTRY, load_model, read_metadata
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.evaluate import evaluate_model
+from crowdnav_mif.agents.train import latest_checkpoint, train
 
-from agents.artifact import META_ENTRY, load_model, read_metadata
-from agents.config import load_agent_config
-from agents.evaluate import evaluate_model
-from agents.train import latest_checkpoint, train
 from crowdnav_mif.cli import main
 
 
@@ -97,9 +97,8 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
 def test_pedestrian_set_extractor_trains_saves_and_loads(tmp_path):
     import numpy as np
     import torch
+    from crowdnav_mif.agents.features import PedestrianSetExtractor
     from standin_env import STANDIN
-
-    from agents.features import PedestrianSetExtractor
 
     cfg = _ci_config(STANDIN, total_timesteps=128, eval_freq=0)
     cfg["features"] = {"type": "pedset", "kwargs": {"hidden": 8, "robot_hidden": 4}}

@@ -8,11 +8,8 @@ import signal
 
 import numpy as np
 import pytest
-from stable_baselines3.common.callbacks import BaseCallback
-from standin_env import STANDIN, for_standin
-
-from agents.config import load_agent_config
-from agents.train import (
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import (
     TrainingInterrupted,
     checkpoint_path,
     latest_checkpoint,
@@ -21,6 +18,8 @@ from agents.train import (
     save_model_atomic,
     train,
 )
+from stable_baselines3.common.callbacks import BaseCallback
+from standin_env import STANDIN, for_standin
 
 
 def _cfg(**train_over):
@@ -73,7 +72,7 @@ def test_resume_with_nothing_to_resume_says_so(tmp_path):
     res = train(_cfg(total_timesteps=64, eval_freq=0), out_dir=tmp_path, resume=True,
                 log=said.append)
     assert res.resumed_from is None
-    from agents.artifact import read_metadata
+    from crowdnav_mif.agents.artifact import read_metadata
 
     assert read_metadata(res.final_model)["data_source"] is None  # the stand-in has no crowd
     assert said == [f"--resume: no checkpoint in {tmp_path / 'ppo_cv-d1-s0' / 'checkpoints'}; "
@@ -180,7 +179,7 @@ def test_linear_lr_schedule_decays_and_a_resumed_run_keeps_its_progress(tmp_path
 
 
 def test_unknown_lr_schedule_is_rejected_naming_the_key():
-    from agents.config import ConfigError
+    from crowdnav_mif.agents.config import ConfigError
 
     with pytest.raises(ConfigError, match="ppo.lr_schedule"):
         load_agent_config("ppo_none", assignments=["ppo.lr_schedule=cosine"])

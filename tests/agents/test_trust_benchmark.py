@@ -9,10 +9,10 @@ import zipfile
 
 import fuzz_policies as fp
 import pytest
+from crowdnav_mif.agents.artifact import DIGEST_KEY, META_ENTRY
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import train
 
-from agents.artifact import DIGEST_KEY, META_ENTRY
-from agents.config import load_agent_config
-from agents.train import train
 from crowdnav_mif.cli import main
 
 
@@ -81,6 +81,6 @@ def test_trust_pickle_reaches_the_benchmark_workers(tmp_path, capsys, standin_pa
     assert main([*args, "--out", str(tmp_path / "a")]) == 1
     assert "records no digest of 'policy.pth'" in capsys.readouterr().err
     assert main([*args, "--out", str(tmp_path / "b"), "--trust-pickle"]) == 0
-    from agents.safe_load import trust_pickle_default
+    from crowdnav_mif.agents.safe_load import trust_pickle_default
 
     assert not trust_pickle_default()  # the flag held for that command only

@@ -107,7 +107,7 @@ def test_a_full_disk_during_a_cache_build_names_it_and_leaves_nothing(tmp_path):
     res = _limited(fault_tasks.BUILD_CACHE, 1 << 20, str(ENVS_TESTS),
                    CROWDNAV_MIF_CACHE=str(cache))
     assert res.returncode == 0, res.stderr[-2000:]
-    from envs.cache_store import verify
+    from crowdnav_mif.envs.cache_store import verify
 
     assert verify(path)[0] is not None
 

@@ -21,9 +21,14 @@ import cloudpickle
 import fuzz_policies as fp
 import pytest
 import torch
-
-from agents.artifact import DIGEST_KEY, META_ENTRY, PolicyLoadError, load_model, read_metadata
-from agents.safe_load import CHECKED, RESET, config_spaces
+from crowdnav_mif.agents.artifact import (
+    DIGEST_KEY,
+    META_ENTRY,
+    PolicyLoadError,
+    load_model,
+    read_metadata,
+)
+from crowdnav_mif.agents.safe_load import CHECKED, RESET, config_spaces
 
 POLICIES = Path(__file__).resolve().parents[2] / "agents" / "policies"
 SHIPPED = sorted(POLICIES.glob("*.zip"))
@@ -172,7 +177,7 @@ def test_a_network_from_before_digests_is_refused_unless_trusted(tmp_path):
     with pytest.raises(PolicyLoadError, match="records no digest of 'policy.pth'"):
         load_model(target)
     load_model(target, trust_pickle=True)
-    from agents.artifact import restamp
+    from crowdnav_mif.agents.artifact import restamp
 
     restamp(target)  # a zip you made: the digest added, the network untouched
     load_model(target)
@@ -191,7 +196,7 @@ def test_non_finite_or_absurd_weights_are_refused(tmp_path, bad):
     torch.save(state, buf)
     target = tmp_path / "bad.zip"
     shutil.copy(src, target)
-    from agents.artifact import stamp_model
+    from crowdnav_mif.agents.artifact import stamp_model
 
     target.write_bytes(fp.replace_entry(src.read_bytes(), "policy.pth", buf.getvalue()))
     stamp_model(target, {k: v for k, v in read_metadata(src).items() if k != DIGEST_KEY})

@@ -17,8 +17,7 @@ import math
 from pathlib import Path
 
 import pytest
-
-from agents.evaluate import evaluate_model
+from crowdnav_mif.agents.evaluate import evaluate_model
 
 ROOT = Path(__file__).resolve().parents[2]
 PUBLISHED = ROOT / "results" / "benchmark" / "ppo2m" / "episodes.csv"

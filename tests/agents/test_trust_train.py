@@ -11,11 +11,11 @@ import sys
 import time
 
 import pytest
+from crowdnav_mif.agents.artifact import load_model, read_metadata
+from crowdnav_mif.agents.config import load_agent_config
+from crowdnav_mif.agents.train import RunExistsError, checkpoint_path, checkpoints, train
 from standin_env import STANDIN, for_standin
 
-from agents.artifact import load_model, read_metadata
-from agents.config import load_agent_config
-from agents.train import RunExistsError, checkpoint_path, checkpoints, train
 from crowdnav_mif.cli import main
 
 
@@ -76,7 +76,7 @@ def test_a_failed_start_is_not_a_run(tmp_path):
 
 _CHILD = """
 import json, sys
-from agents.train import train
+from crowdnav_mif.agents.train import train
 train(json.loads(sys.argv[1]), out_dir=sys.argv[2])
 """
 

@@ -6,12 +6,11 @@ from functools import partial
 
 import numpy as np
 import pytest
+from crowdnav_mif.agents.rollout import make_env
+from crowdnav_mif.agents.vec import ShardedVecEnv
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 from standin_env import STANDIN
-
-from agents.rollout import make_env
-from agents.vec import ShardedVecEnv
 
 # the stand-in env (tests/agents/standin_env.py): workers find it through PYTHONPATH
 FN = partial(make_env, STANDIN, {"observation": {"predictor": "cv"}, "density": 2})

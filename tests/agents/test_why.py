@@ -6,8 +6,13 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.why import BEHAVIOURS, NEAR_MISS_GAP, WhyProbe, classify_behaviour, why_table
+from crowdnav_mif.agents.why import (
+    BEHAVIOURS,
+    NEAR_MISS_GAP,
+    WhyProbe,
+    classify_behaviour,
+    why_table,
+)
 
 DT = 0.1
 
@@ -48,8 +53,8 @@ def test_turn_angle_and_a_short_track():
 
 
 def test_probe_changes_nothing_and_oracle_forecasts_have_no_error(data_dir):
-    from agents.baselines import make_baseline
-    from agents.rollout import make_env, run_episodes
+    from crowdnav_mif.agents.baselines import make_baseline
+    from crowdnav_mif.agents.rollout import make_env, run_episodes
 
     cfg = {"split": "test", "density": 10, "observation": {"predictor": "oracle"}}
     seeds = list(range(4))

@@ -46,7 +46,7 @@ def test_build_info_clear(data: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert "build cv 03Mar test: " in cap.err and "forecast cache" in cap.err  # line + bar
     assert all(Path(r["path"], "meta.json").is_file() for r in rows)
     # an env of either split loads them as they are; a second run builds nothing
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     for split in ("test", "train"):
         env = CrowdNavForumEnv({"data": str(data), "split": split,
@@ -68,7 +68,7 @@ def test_build_info_clear(data: Path, capsys: pytest.CaptureFixture[str]) -> Non
 
 
 def test_env_first_reset_announces_the_build(data: Path, capsys: pytest.CaptureFixture[str]):
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     env = CrowdNavForumEnv({"data": str(data), "split": "test",
                             "observation": {"predictor": "lm"}})
@@ -119,9 +119,9 @@ def test_build_in_two_worker_processes(data: Path, capsys: pytest.CaptureFixture
 
 def test_mif_cache_holds_distinct_intentions_and_is_the_envs(data: Path, capsys):
     """The planned job asks the MIF for top_n intentions; the env then loads that cache."""
-    from envs.cache_jobs import plan_jobs
-    from envs.cache_store import verify
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.cache_jobs import plan_jobs
+    from crowdnav_mif.envs.cache_store import verify
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     cfg = {"data": str(data), "split": "test", "observation": {"predictor": "mif-ilm"}}
     (job,) = plan_jobs(cfg, ["test"])

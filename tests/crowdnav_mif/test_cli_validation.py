@@ -91,7 +91,8 @@ def test_write_csv_and_markdown_table(tmp_path):
 
 
 def test_sweep_preset_and_its_narrowing():
-    from agents.benchmark import SWEEP
+    from crowdnav_mif.agents.benchmark import SWEEP
+
     from crowdnav_mif.cli import build_parser
     from crowdnav_mif.cli.agents import _apply_sweep
 

@@ -86,7 +86,7 @@ def test_by_time_split_is_the_time_block_rule() -> None:
 
 def test_env_and_predictors_share_one_split() -> None:
     """The env's held-out pedestrians are exactly the predictors' test tracks."""
-    from envs.crowd import ReplayCrowd
+    from crowdnav_mif.envs.crowd import ReplayCrowd
 
     rng = np.random.default_rng(0)
     tracks = [Track(f"{d}:R{k}", d, int(rng.integers(0, 20000)),

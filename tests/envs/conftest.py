@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowd import ReplayCrowd, SplitSpec
 
 from crowdnav_mif import forum
 from crowdnav_mif.data.types import Track
-from envs.crowd import ReplayCrowd, SplitSpec
 
 
 def line_track(k: int, day: str, start_step: int, a, b, speed: float = 1.2) -> Track:

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.attribution import NO_CONTACT, REASONS, attribute, judge, judge_contacts
+from crowdnav_mif.envs.crowd import ReplayCrowd
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
 from crowdnav_mif.data.types import Track
-from envs.attribution import NO_CONTACT, REASONS, attribute, judge, judge_contacts
-from envs.crowd import ReplayCrowd
-from envs.crowdnav_env import CrowdNavForumEnv
 
 
 @pytest.mark.parametrize(("speed", "age", "approach", "verdict"), [

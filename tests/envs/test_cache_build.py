@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.cache_build import build_day_cache
+from crowdnav_mif.envs.crowd import DayReplay
+from crowdnav_mif.envs.forecast_frame import ForecastSpec
 
 from crowdnav_mif.predictors import make_predictor
 from crowdnav_mif.predictors.mif import MIFPredictor
-from envs.cache_build import build_day_cache
-from envs.crowd import DayReplay
-from envs.forecast_frame import ForecastSpec
 
 FIELDS = ("offsets", "ped", "traj", "prob", "label", "belief")
 
@@ -142,7 +142,7 @@ def test_mif_offline_and_online_streams_are_statistically_equal(day):
 
 
 def test_the_cache_key_names_the_stream_scheme(day):
-    from envs.cache_store import build_of, cache_key
+    from crowdnav_mif.envs.cache_store import build_of, cache_key
 
     assert build_of(make_predictor("mif-ilm"))["rng"] == "per-pedestrian"
     assert "rng" not in build_of(make_predictor("cv"))  # deterministic: keys unchanged

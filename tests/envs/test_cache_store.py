@@ -12,9 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from crowdnav_mif.predictors import make_predictor
-from envs.cache_store import (
+from crowdnav_mif.envs.cache_store import (
     FIELDS,
     ForecastCacheWarning,
     build_lock,
@@ -24,8 +22,10 @@ from envs.cache_store import (
     meta_digest,
     verify,
 )
-from envs.crowd import DayReplay, ReplayCrowd, SplitSpec
-from envs.forecast_frame import ForecastFrame, ForecastSpec
+from crowdnav_mif.envs.crowd import DayReplay, ReplayCrowd, SplitSpec
+from crowdnav_mif.envs.forecast_frame import ForecastFrame, ForecastSpec
+
+from crowdnav_mif.predictors import make_predictor
 
 
 @pytest.fixture()
@@ -129,7 +129,7 @@ def test_corrupted_cache_is_detected_and_rebuilt(built, kind):
 
 def test_valid_cache_loads_silently_without_rebuild(built, monkeypatch, recwarn):
     day, pred, spec, path = built
-    import envs.cache_store as store
+    import crowdnav_mif.envs.cache_store as store
 
     monkeypatch.setattr(store, "build_day_cache", lambda *a, **k: pytest.fail("rebuilt"))
     cache = load_or_build(day, pred, spec, progress=False)
@@ -150,7 +150,7 @@ def test_valid_cache_loads_silently_without_rebuild(built, monkeypatch, recwarn)
 
 def test_split_caches_hold_only_their_split(small_tracks, monkeypatch, tmp_path):
     """A test-split env forecasts (and caches) only the test split's pedestrians."""
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     monkeypatch.setenv("CROWDNAV_MIF_CACHE", str(tmp_path / "c"))
     spec = SplitSpec(block_s=60.0)
@@ -171,7 +171,7 @@ def test_split_caches_hold_only_their_split(small_tracks, monkeypatch, tmp_path)
 
 def test_forecast_module_output_is_finite_and_in_range():
     """NaN or out-of-range values in a source never reach the observation."""
-    from envs.observations import Forecast, ObsContext
+    from crowdnav_mif.envs.observations import Forecast, ObsContext
 
     mod = Forecast({"k_nearest": 2, "top_n": 3, "n_points": 8})
     spec = ForecastSpec()
@@ -192,7 +192,7 @@ def test_forecast_module_output_is_finite_and_in_range():
 _HOLDER = """
 import sys, time
 from pathlib import Path
-from envs.cache_store import build_lock
+from crowdnav_mif.envs.cache_store import build_lock
 with build_lock(Path(sys.argv[1])):
     print("locked", flush=True)
     time.sleep(float(sys.argv[2]))

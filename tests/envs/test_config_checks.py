@@ -6,11 +6,11 @@ import re
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowd import ReplayCrowd, SplitSpec
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
 from crowdnav_mif.config import ConfigError
 from crowdnav_mif.paths import DataNotFoundError
-from envs.crowd import ReplayCrowd, SplitSpec
-from envs.crowdnav_env import CrowdNavForumEnv
 
 BAD_VALUES = [
     ({"v_max": float("inf")}, "env config 'v_max' must be finite, got inf"),

@@ -5,10 +5,10 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
 import crowdnav_mif
 from crowdnav_mif.config import ConfigError
-from envs.crowdnav_env import CrowdNavForumEnv
 
 FAST = {"synthetic": {"duration_s": 120.0}, "days": ["06Sep"]}  # small day / short crowd
 END_KEYS = {"success", "collision", "timeout", "time_to_goal", "path_length", "min_distance",
@@ -144,7 +144,7 @@ def test_episode_end_info_and_time_limit(small_crowd):
 
 @pytest.mark.parametrize("action_type", ["holonomic", "unicycle"])
 def test_straight_to_goal_succeeds_on_empty_floor(track_factory, action_type):
-    from envs.crowd import ReplayCrowd
+    from crowdnav_mif.envs.crowd import ReplayCrowd
 
     far = [track_factory(0, "E", 0, (0.5, 0.5), (0.6, 0.6), 0.01)]  # one idle, in a corner
     env = CrowdNavForumEnv({"observation": {"predictor": "cv"}, "spawn_clearance": 0.0,

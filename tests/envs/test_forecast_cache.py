@@ -2,11 +2,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowd import DayReplay, ReplayCrowd
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+from crowdnav_mif.envs.forecast_cache import ForecastSpec, cache_key, cache_path, load_or_build
 
 from crowdnav_mif.predictors import make_predictor
-from envs.crowd import DayReplay, ReplayCrowd
-from envs.crowdnav_env import CrowdNavForumEnv
-from envs.forecast_cache import ForecastSpec, cache_key, cache_path, load_or_build
 
 
 def forecast_rollout(crowd, mode, predictor, seed=5, n=80):
@@ -59,7 +59,7 @@ def test_cache_written_atomically_and_reused(small_tracks, monkeypatch):
     assert (path / "meta.json").is_file()
     temps = [p for p in path.parent.iterdir() if p.name.startswith(".") and p.suffix != ".lock"]
     assert not temps  # no temporary directories left behind
-    import envs.cache_store as fc
+    import crowdnav_mif.envs.cache_store as fc
 
     def boom(*a, **k):
         raise AssertionError("rebuilt a cache that exists")
@@ -107,7 +107,7 @@ def test_failing_predictor_raises(small_crowd):
 
 
 def test_crowd_splits_are_disjoint(small_tracks):
-    from envs.crowd import SplitSpec
+    from crowdnav_mif.envs.crowd import SplitSpec
 
     train = ReplayCrowd(small_tracks, split="train", spec=SplitSpec(block_s=20.0))
     test = ReplayCrowd(small_tracks, split="test", spec=SplitSpec(block_s=20.0))
@@ -152,8 +152,9 @@ def test_forecast_slots_hold_distinct_intentions(small_crowd):
 
 
 def test_distinct_intentions_config_is_checked_and_leaves_other_predictors(small_crowd):
+    from crowdnav_mif.envs.episode import forecast_predictor_config
+
     from crowdnav_mif.config import ConfigError
-    from envs.episode import forecast_predictor_config
 
     with pytest.raises(ConfigError, match="'observation.distinct_intentions' must be true"):
         CrowdNavForumEnv({"observation": {"distinct_intentions": "yes"}}, crowd=small_crowd)

@@ -15,11 +15,11 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from crowdnav_mif.envs.cache_store import FIELDS, ForecastCacheWarning, cache_path, load_or_build
+from crowdnav_mif.envs.crowd import DayReplay
+from crowdnav_mif.envs.forecast_frame import ForecastSpec
 
 from crowdnav_mif.predictors import make_predictor
-from envs.cache_store import FIELDS, ForecastCacheWarning, cache_path, load_or_build
-from envs.crowd import DayReplay
-from envs.forecast_frame import ForecastSpec
 
 N_VARIANTS = 200
 FILES = ["meta.json", *(f"{f}.npy" for f in FIELDS)]

@@ -6,14 +6,18 @@ import warnings
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowd import ReplayCrowd
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+from crowdnav_mif.envs.forecast_cache import OnlineSource, OracleSource
+from crowdnav_mif.envs.reactive import (
+    ReactiveForecasts,
+    ReactivePedestrians,
+    default_reactive_config,
+)
+from crowdnav_mif.envs.world import PedMotion
 from test_env_api import rollout, same  # tests/envs is on sys.path (rootdir conftest)
 
 from crowdnav_mif.config import ConfigError
-from envs.crowd import ReplayCrowd
-from envs.crowdnav_env import CrowdNavForumEnv
-from envs.forecast_cache import OnlineSource, OracleSource
-from envs.reactive import ReactiveForecasts, ReactivePedestrians, default_reactive_config
-from envs.world import PedMotion
 
 REACTIVE = {"pedestrians": "reactive"}
 

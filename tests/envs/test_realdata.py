@@ -2,8 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from envs.crowdnav_env import CrowdNavForumEnv
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
 
 @pytest.mark.realdata

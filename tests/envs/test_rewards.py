@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from envs.rewards import (
+from crowdnav_mif.envs.rewards import (
     StepOutcome,
     compute_rewards,
     default_reward_config,
@@ -57,8 +56,8 @@ def test_forecast_intrusion_hand_computed() -> None:
 
 
 def _standing_robot_env(track_factory, rewards, predictor):
-    from envs.crowd import ReplayCrowd
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowd import ReplayCrowd
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     ped = track_factory(0, "H", 0, (15.0, 6.0), (0.2, 6.0), 1.0)
     env = CrowdNavForumEnv({"observation": {"predictor": predictor}, "spawn_clearance": 0.0,
@@ -95,8 +94,7 @@ def test_prediction_intrusion_in_the_env_oracle_control(track_factory) -> None:
 
 def test_prediction_source_is_checked() -> None:
     import pytest
-
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     with pytest.raises(ValueError, match="'rewards.prediction_source' must be one of"):
         CrowdNavForumEnv({"rewards": {"prediction_source": "psychic"}}, crowd="synthetic")

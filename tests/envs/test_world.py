@@ -1,11 +1,11 @@
 from __future__ import annotations
 
 import numpy as np
+from crowdnav_mif.envs.crowd import ReplayCrowd
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+from crowdnav_mif.envs.world import PedMotion, World
 
 from crowdnav_mif import forum
-from envs.crowd import ReplayCrowd
-from envs.crowdnav_env import CrowdNavForumEnv
-from envs.world import PedMotion, World
 
 
 def test_head_on_collision_detected_by_pymunk():

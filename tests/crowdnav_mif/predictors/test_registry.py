@@ -159,8 +159,7 @@ def test_runtime_names_become_module_class_for_workers(plugin_pkg):
 
 def test_planner_cells_send_portable_names_to_workers(plugin_pkg):
     import tmp_plugin_pkg
-
-    from agents.benchmark import cell_key, planner_cell, portable_cell
+    from crowdnav_mif.agents.benchmark import cell_key, planner_cell, portable_cell
 
     register_predictor("tmp-held2")(tmp_plugin_pkg.Held)
     cell = planner_cell("tmp-held2", 1, 2)

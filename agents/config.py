@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from crowdnav_mif.agents.schema import AgentConfig
 
-from agents.schema import AgentConfig
 from crowdnav_mif.config import ConfigError, load_config_file
 from crowdnav_mif.schema import UnknownKeyError, defaults, validate
 
@@ -119,8 +119,8 @@ def validate_agent_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
     Returns:
         The full resolved config (a new dict).
     """
-    from agents.bc import bc_config
-    from agents.curriculum import curriculum_config
+    from crowdnav_mif.agents.bc import bc_config
+    from crowdnav_mif.agents.curriculum import curriculum_config
 
     out = validate(AgentConfig, cfg, where="agent config")
     bc_config(out)
@@ -132,7 +132,7 @@ def validate_env_configs(cfg: Mapping[str, Any]) -> None:
     """Check ``env`` and the eval env laid over it (forum env ids only), naming the key."""
     if not str(cfg["env_id"]).startswith("CrowdNavForum"):
         return
-    from envs.schema import EnvConfig
+    from crowdnav_mif.envs.schema import EnvConfig
 
     for label, env_cfg in (("env", cfg["env"]), ("eval_env", eval_env_config(cfg))):
         try:
@@ -151,7 +151,7 @@ def density_of(config: Mapping[str, Any]) -> int:
 
 def env_density(env_config: Mapping[str, Any]) -> int:
     """The density of env config overrides (:class:`envs.schema.EnvConfig`'s when unset)."""
-    from envs.schema import EnvConfig
+    from crowdnav_mif.envs.schema import EnvConfig
 
     return int(env_config.get("density", EnvConfig.model_fields["density"].default))
 

@@ -48,8 +48,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from crowdnav_mif.agents.schema import PlannerConfig
 
-from agents.schema import PlannerConfig
 from crowdnav_mif.schema import defaults, validate
 
 

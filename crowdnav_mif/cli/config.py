@@ -14,8 +14,8 @@ from typing import Any
 
 #: ``config schema --section`` names -> (module, model class)
 SECTIONS: dict[str, tuple[str, str]] = {
-    "env": ("envs.schema", "EnvConfig"),
-    "agent": ("agents.schema", "AgentConfig"),
+    "env": ("crowdnav_mif.envs.schema", "EnvConfig"),
+    "agent": ("crowdnav_mif.agents.schema", "AgentConfig"),
 }
 
 
@@ -52,8 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def resolved_config(setup: str | None, assignments: list[str]) -> dict[str, Any]:
     """The agent config of ``setup`` with ``env`` and ``eval_env`` resolved in full."""
-    from agents.config import eval_env_config, load_agent_config, validate_env_configs
-    from envs.episode import validate_config
+    from crowdnav_mif.agents.config import eval_env_config, load_agent_config, validate_env_configs
+    from crowdnav_mif.envs.episode import validate_config
 
     cfg = load_agent_config(setup, assignments=assignments)
     validate_env_configs(cfg)
@@ -79,7 +79,7 @@ def _schema(args: argparse.Namespace) -> int:
     import importlib
 
     if args.markdown or args.write_docs is not None:
-        from envs.schema import env_key_table, with_key_table
+        from crowdnav_mif.envs.schema import env_key_table, with_key_table
 
         if args.write_docs is None:
             sys.stdout.write(env_key_table())

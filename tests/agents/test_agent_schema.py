@@ -5,14 +5,14 @@ from __future__ import annotations
 import re
 
 import pytest
+from crowdnav_mif.agents.benchmark import cell_key, planner_cell
+from crowdnav_mif.agents.config import default_config, density_of, env_density, load_agent_config
+from crowdnav_mif.agents.planner import MPCPlanner
+from crowdnav_mif.agents.schema import AgentConfig, PlannerConfig
+from crowdnav_mif.envs.schema import EnvConfig
 
-from agents.benchmark import cell_key, planner_cell
-from agents.config import default_config, density_of, env_density, load_agent_config
-from agents.planner import MPCPlanner
-from agents.schema import AgentConfig, PlannerConfig
 from crowdnav_mif.config import ConfigError
 from crowdnav_mif.schema import defaults
-from envs.schema import EnvConfig
 
 
 def test_agent_defaults_are_the_schema_s():

@@ -16,8 +16,8 @@ import math
 from pathlib import Path
 
 import pytest
+from crowdnav_mif.agents.evaluate import evaluate_model
 
-from agents.evaluate import evaluate_model
 from crowdnav_mif.io import read_csv
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -15,7 +15,7 @@ def test_config_show_resolves_the_setup_with_every_env_key(capsys):
     assert cfg["env"]["density"] == 3 and cfg["env"]["observation"]["predictor"] == "mif-wlstm"
     assert cfg["env"]["v_max"] == 1.2 and cfg["env"]["reactive"]["pass_angle"] == 20.0
     assert cfg["eval_env"]["split"] == "train" and cfg["eval_env"]["density"] == 3
-    from agents.config import load_agent_config
+    from crowdnav_mif.agents.config import load_agent_config
 
     agent = load_agent_config("ppo_mif_wlstm", assignments=["env.density=3"])
     assert cfg["ppo"] == agent["ppo"] and cfg["train"] == agent["train"]
@@ -59,7 +59,7 @@ def test_config_schema_prints_both_json_schemas(capsys):
 
 
 def test_config_schema_writes_the_docs_table(tmp_path, capsys):
-    from envs.schema import DOC_BEGIN, DOC_END
+    from crowdnav_mif.envs.schema import DOC_BEGIN, DOC_END
 
     doc = tmp_path / "env.md"
     doc.write_text(f"# env\n\n{DOC_BEGIN}\nstale\n{DOC_END}\n\nafter\n", encoding="utf-8")

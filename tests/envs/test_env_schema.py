@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
+from crowdnav_mif.envs.reactive import default_reactive_config
+from crowdnav_mif.envs.rewards import default_reward_config
+from crowdnav_mif.envs.schema import EnvConfig, ReactiveConfig, RewardConfig, with_key_table
 
 from crowdnav_mif.config import ConfigError
 from crowdnav_mif.schema import Section, UnknownKeyError, defaults, key_table, validate
-from envs.crowdnav_env import CrowdNavForumEnv
-from envs.reactive import default_reactive_config
-from envs.rewards import default_reward_config
-from envs.schema import EnvConfig, ReactiveConfig, RewardConfig, with_key_table
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "env.md"
 
@@ -120,7 +120,7 @@ def test_the_special_predictor_names_are_registry_properties():
 
 
 def test_the_env_takes_a_typed_config_too(small_crowd):
-    from envs.schema import ObservationConfig
+    from crowdnav_mif.envs.schema import ObservationConfig
 
     typed = EnvConfig(density=2, observation=ObservationConfig(predictor="none"))
     env = CrowdNavForumEnv(typed, crowd=small_crowd)

@@ -37,7 +37,8 @@ STEPS = 60
 
 def small_crowd():
     """The env tests' hand-made crowd (tests/envs/conftest.py), built without pytest."""
-    from envs.crowd import ReplayCrowd, SplitSpec
+    from crowdnav_mif.envs.crowd import ReplayCrowd, SplitSpec
+
     from tests.envs.conftest import make_tracks
 
     tracks = make_tracks(60, "T1", 0) + make_tracks(40, "T2", 1)
@@ -46,7 +47,7 @@ def small_crowd():
 
 def digest(setup: str, seed: int) -> str:
     """SHA-256 of a seeded rollout of ``setup`` under seeded random actions."""
-    from envs.crowdnav_env import CrowdNavForumEnv
+    from crowdnav_mif.envs.crowdnav_env import CrowdNavForumEnv
 
     env = CrowdNavForumEnv(SETUPS[setup], crowd=small_crowd())
     rng = np.random.default_rng(seed)

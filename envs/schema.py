@@ -227,7 +227,7 @@ def env_key_table() -> str:
 
 
 #: the markers around the generated key table in docs/env.md
-DOC_BEGIN = "<!-- env config keys: generated from envs.schema.EnvConfig -->"
+DOC_BEGIN = "<!-- env config keys: generated from crowdnav_mif.envs.schema.EnvConfig -->"
 DOC_END = "<!-- end of env config keys -->"
 
 

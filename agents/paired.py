@@ -43,25 +43,12 @@ def read_table(path: str | Path) -> list[dict[str, str]]:
 def write_table(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
     """Write dicts as CSV, gzip-compressed when ``path`` ends in ``.gz``; atomic.
 
-    Columns are every key in order of first appearance; the gzip header carries no file
-    name or time, so the same rows give the same bytes.
+    :func:`crowdnav_mif.io.write_csv`: columns are every key in order of first appearance;
+    the gzip header carries no file name or time, so the same rows give the same bytes.
     """
-    from crowdnav_mif.io import atomic_write
+    from crowdnav_mif.io import write_csv
 
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    buf = io.StringIO(newline="")
-    if keys:
-        w = csv.DictWriter(buf, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    data = buf.getvalue().encode("utf-8")
-    if str(path).endswith(".gz"):
-        data = gzip.compress(data, mtime=0)
-    with atomic_write(path, "wb") as fh:
-        fh.write(data)
-    return Path(path)
+    return Path(write_csv(path, rows))
 
 
 def episodes_path(folder: str | Path, name: str = "episodes") -> Path:

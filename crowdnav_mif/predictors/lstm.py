@@ -29,6 +29,18 @@ from crowdnav_mif.predictors.weights import load_net, weights_path
 WINDOW: int = 20
 
 
+def _padded(observed: Sequence[np.ndarray], window: int) -> tuple[np.ndarray, np.ndarray]:
+    """The last ``window`` points of each row, zero-padded (B, T, 2) float32, and lengths (B,)."""
+    hists = [np.asarray(h, np.float64).reshape(-1, 2)[-window:] for h in observed]
+    lens = np.array([len(h) for h in hists], np.int64)
+    if lens.min(initial=1) < 1:
+        raise ValueError("every observed history needs at least one point")
+    pad = np.zeros((len(hists), int(lens.max()), 2), np.float32)
+    for i, h in enumerate(hists):
+        pad[i, : len(h)] = h
+    return pad, lens
+
+
 def _rollout(
     net: DisplacementLSTM,
     observed: Sequence[np.ndarray],
@@ -38,13 +50,7 @@ def _rollout(
     device: str,
 ) -> np.ndarray:
     """Closed-loop forecast (B, steps, 2) [m] from the last ``window`` points of each row."""
-    hists = [np.asarray(h, np.float64).reshape(-1, 2)[-window:] for h in observed]
-    lens = np.array([len(h) for h in hists], np.int64)
-    if lens.min(initial=1) < 1:
-        raise ValueError("every observed history needs at least one point")
-    pad = np.zeros((len(hists), int(lens.max()), 2), np.float32)
-    for i, h in enumerate(hists):
-        pad[i, : len(h)] = h
+    pad, lens = _padded(observed, window)
     # work relative to the last point in float64 out, float32 inside the net
     with torch.inference_mode():
         g = None if goals is None else torch.from_numpy(goals.astype(np.float32)).to(device)
@@ -108,13 +114,7 @@ def _fast_rollout(
     fast: FastRollout, observed: Sequence[np.ndarray], steps: int, window: int, device: str
 ) -> np.ndarray:
     """:func:`_rollout` through :class:`FastRollout` (goal-free LSTM)."""
-    hists = [np.asarray(h, np.float64).reshape(-1, 2)[-window:] for h in observed]
-    lens = np.array([len(h) for h in hists], np.int64)
-    if lens.min(initial=1) < 1:
-        raise ValueError("every observed history needs at least one point")
-    pad = np.zeros((len(hists), int(lens.max()), 2), np.float32)
-    for i, h in enumerate(hists):
-        pad[i, : len(h)] = h
+    pad, lens = _padded(observed, window)
     with torch.inference_mode():
         y = fast(torch.from_numpy(pad).to(device), torch.from_numpy(lens).to(device), steps)
     return y.double().cpu().numpy()

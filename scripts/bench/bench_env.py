@@ -51,8 +51,8 @@ def warm_caches(env: gym.Env) -> float:
     return float(env.unwrapped.prebuild_forecast_cache())
 
 
-def run_steps(env: gym.Env, n: int, seed: int = 0) -> dict[str, float]:
-    """Whole episodes under random actions until ``n`` steps; steps/s including resets.
+def run_steps(env: gym.Env, n: int, seed: int = 0, policy: Any = None) -> dict[str, float]:
+    """Whole episodes under random actions (or ``policy``) until ``n`` steps; steps/s.
 
     The episodes are ``agents.rollout.run_episode`` on seeds ``seed + 1, seed + 2, ...``
     after one untimed warm-up episode on ``seed`` (the first reset's one-off work); the
@@ -61,7 +61,7 @@ def run_steps(env: gym.Env, n: int, seed: int = 0) -> dict[str, float]:
     from crowdnav_mif.agents.baselines import RandomPolicy
     from crowdnav_mif.agents.rollout import run_episode
 
-    policy = RandomPolicy(seed)
+    policy = policy or RandomPolicy(seed)
     run_episode(env, policy, seed)
     steps = episodes = 0
     t0 = time.perf_counter()

@@ -25,6 +25,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from bench_env import run_steps  # this folder is on sys.path when run as a script
 
 import crowdnav_mif  # noqa: F401  (registers the env ids)
 
@@ -36,26 +37,6 @@ def make(pedestrians: str, predictor: str, density: int, mode: str, days: list[s
                            "pedestrians": pedestrians, "reactive": reactive or {},
                            "observation": {"predictor": predictor, "forecast_mode": mode}}
     return gym.make("CrowdNavForum-v0", config=cfg)
-
-
-def run_steps(env: gym.Env, n: int, seed: int = 0, policy: Any = None) -> dict[str, float]:
-    """Whole episodes under random actions (or ``policy``) until ``n`` steps; steps/s.
-
-    ``agents.rollout.run_episode`` on seeds ``seed + 1, seed + 2, ...`` after one untimed
-    warm-up episode on ``seed``; resets are timed, and the last episode is finished.
-    """
-    from crowdnav_mif.agents.baselines import RandomPolicy
-    from crowdnav_mif.agents.rollout import run_episode
-
-    policy = policy or RandomPolicy(seed)
-    run_episode(env, policy, seed)
-    steps = episodes = 0
-    t0 = time.perf_counter()
-    while steps < n:
-        episodes += 1
-        steps += run_episode(env, policy, seed + episodes).steps
-    dt = time.perf_counter() - t0
-    return {"steps_per_s": steps / dt, "steps": steps, "episodes": episodes}
 
 
 def speed(args: argparse.Namespace) -> list[dict[str, Any]]:

@@ -35,7 +35,7 @@ import numpy as np
 from crowdnav_mif.predictors import Predictor
 
 from .crowd import DayReplay
-from .forecast_frame import ForecastFrame, ForecastSpec, concat_frames, run_predictor, summarise
+from .forecast_frame import ForecastFrame, ForecastSpec, concat_frames, forecast_frame
 
 #: pedestrians replayed at once by the batched schedule (part of the cache key: with the MIF
 #: it changes which random draws a pedestrian gets)
@@ -120,7 +120,7 @@ def _run_stepwise(
         if progress:
             progress(len(active))
         if s % spec.stride == 0:
-            frames.append(summarise(run_predictor(predictor, ids, spec.horizon), spec))
+            frames.append(forecast_frame(predictor, ids, spec))
             steps.append(np.full(len(ids), s, np.int64))
             peds.append(ids)
     return steps, peds, frames
@@ -158,7 +158,7 @@ def _run_batched(
             if progress:
                 progress(len(ids))
             if g % stride == 0:
-                frames.append(summarise(run_predictor(predictor, ids, spec.horizon), spec))
+                frames.append(forecast_frame(predictor, ids, spec))
                 steps.append(start[ids] + local)
                 peds.append(ids)
             for k, i in zip(ids.tolist(), local.tolist(), strict=True):

@@ -30,6 +30,7 @@ from .forecast_frame import (
     ForecastFrame,
     ForecastSpec,
     concat_frames,
+    forecast_frame,
     run_predictor,
     summarise,
 )
@@ -75,7 +76,7 @@ class OnlineSource:
         ids = np.asarray(ids, np.int64)
         self.predictor.update(ids, self.crowd.pos[t, ids] if len(ids) else np.zeros((0, 2)))
         if t % self.spec.stride == 0:
-            frame = summarise(run_predictor(self.predictor, ids, self.spec.horizon), self.spec)
+            frame = forecast_frame(self.predictor, ids, self.spec)
             self._frame = {i: r for r, i in enumerate(ids.tolist())}
             self._block = _padded(frame, self.spec)
 

@@ -108,6 +108,30 @@ def summarise(pred: Prediction, spec: ForecastSpec) -> ForecastFrame:
     return out
 
 
+def forecast_frame(predictor: Predictor, ids: np.ndarray, spec: ForecastSpec) -> ForecastFrame:
+    """``summarise(run_predictor(predictor, ids, spec.horizon), spec)``, fast where it can.
+
+    A predictor with ``predict_summary(horizon, sub, top_n)`` (the MIF) gives the same summary
+    to float rounding without materialising its (n, M, horizon, 2) samples.
+    """
+    fast = getattr(predictor, "predict_summary", None)
+    if fast is None:
+        return summarise(run_predictor(predictor, ids, spec.horizon), spec)
+    if not np.array_equal(getattr(predictor, "_ids", ids), ids):
+        raise PredictorError(f"predictor '{predictor.name}' answered for other pedestrians")
+    try:
+        traj, prob, label, belief = fast(spec.horizon, spec.sub, spec.top_n)
+    except PredictorError:
+        raise
+    except Exception as exc:
+        raise PredictorError(f"predictor '{predictor.name}' failed: {exc}") from exc
+    if not (np.all(np.isfinite(traj)) and np.all(np.isfinite(prob))
+            and np.all(np.isfinite(belief))):
+        raise PredictorError(f"predictor '{predictor.name}' summary is not finite")
+    return ForecastFrame(traj=traj.astype(np.float32), prob=prob.astype(np.float32),
+                         label=label.astype(np.int16), belief=belief.astype(np.float32))
+
+
 def run_predictor(predictor: Predictor, ids: np.ndarray, horizon: int) -> Prediction:
     """``predictor.predict`` with a check that it answered for exactly ``ids``."""
     try:

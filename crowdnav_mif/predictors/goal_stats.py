@@ -26,6 +26,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,52 @@ MIN_DIST: float = 0.05
 FEATURES: tuple[str, ...] = ("1", "log_d", "log_v_recent", "log_v_mean", "cos", "cos_log_d")
 
 
+def history_scalars(history: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """The goal-independent part of :func:`ttg_features` for one history.
+
+    Returns ``(x, y, hx, hy, log v_recent, log v_mean)``: the last point, the recent heading
+    vector and the two log speeds.
+    """
+    h = np.asarray(history, np.float64)
+    lo, hi = SPEED_CLIP
+    if len(h) > 1:
+        d = h[1:] - h[:-1]
+        with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: caught later
+            v_mean = min(max(float(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2).mean()), lo), hi)
+    else:
+        v_mean = 0.12
+    k = min(RECENT, len(h) - 1)
+    hx, hy = (float(h[-1, 0] - h[-1 - k, 0]), float(h[-1, 1] - h[-1 - k, 1])) if k > 0 \
+        else (0.0, 0.0)
+    v_recent = min(max(math.hypot(hx, hy) / k, lo), hi) if k > 0 else v_mean
+    return (float(h[-1, 0]), float(h[-1, 1]), hx, hy, math.log(v_recent), math.log(v_mean))
+
+
+def features_from_scalars(scalars: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """:func:`ttg_features` of rows of many histories, shape (n, len(FEATURES)).
+
+    ``scalars`` (n, 6): :func:`history_scalars` of each row's history; ``goals`` (n, 2) [m].
+    """
+    sc = np.asarray(scalars, np.float64).reshape(-1, 6)
+    g = np.asarray(goals, np.float64).reshape(-1, 2)
+    tx, ty = g[:, 0] - sc[:, 0], g[:, 1] - sc[:, 1]
+    with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: caught later
+        d = np.sqrt(tx ** 2 + ty ** 2)
+        hn = np.sqrt(sc[:, 2] ** 2 + sc[:, 3] ** 2)
+    moving = hn > 1e-9
+    cos = np.where(moving, (tx * sc[:, 2] + ty * sc[:, 3])
+                   / np.maximum(d * np.where(moving, hn, 1.0), 1e-9), 0.0)
+    log_d = np.log(np.maximum(d, MIN_DIST))
+    out = np.empty((len(g), len(FEATURES)))
+    out[:, 0] = 1.0
+    out[:, 1] = log_d
+    out[:, 2] = sc[:, 4]
+    out[:, 3] = sc[:, 5]
+    out[:, 4] = cos
+    out[:, 5] = cos * log_d
+    return out
+
+
 def ttg_features(history: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """Features of one observed history toward each goal, shape (n, len(FEATURES)).
 
@@ -57,22 +104,9 @@ def ttg_features(history: np.ndarray, goals: np.ndarray) -> np.ndarray:
         history: observed positions [m], shape (T, 2), T >= 1.
         goals: goal positions [m], shape (n, 2).
     """
-    h = np.asarray(history, np.float64)
     g = np.asarray(goals, np.float64).reshape(-1, 2)
-    steps = np.linalg.norm(np.diff(h, axis=0), axis=1)
-    lo, hi = SPEED_CLIP
-    v_mean = float(np.clip(steps.mean(), lo, hi)) if len(steps) else 0.12
-    k = min(RECENT, len(h) - 1)
-    head = (h[-1] - h[-1 - k]) if k > 0 else np.zeros(2)
-    v_recent = float(np.clip(np.linalg.norm(head) / k, lo, hi)) if k > 0 else v_mean
-    to_goal = g - h[-1]
-    d = np.linalg.norm(to_goal, axis=1)
-    hn = float(np.linalg.norm(head))
-    cos = (to_goal @ head) / np.maximum(d * hn, 1e-9) if hn > 1e-9 else np.zeros(len(g))
-    log_d = np.log(np.maximum(d, MIN_DIST))
-    one = np.ones(len(g))
-    return np.stack([one, log_d, one * np.log(v_recent), one * np.log(v_mean), cos,
-                     cos * log_d], axis=1)
+    sc = np.broadcast_to(np.array(history_scalars(history)), (len(g), 6))
+    return features_from_scalars(sc, g)
 
 
 @dataclass(frozen=True)
@@ -105,11 +139,20 @@ class TimeToGoModel:
 
     def predict(self, history: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Remaining steps from ``history[-1]`` to each goal, int64 (n,)."""
+        g = np.asarray(goals, np.float64).reshape(-1, 2)
+        return self.predict_rows(np.broadcast_to(np.array(history_scalars(history)),
+                                                 (len(g), 6)), g)
+
+    def predict_rows(self, scalars: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """:meth:`predict` of rows of many histories, int64 (n,).
+
+        ``scalars`` (n, 6): :func:`history_scalars` of each row's history; ``goals`` (n, 2).
+        """
         with np.errstate(over="ignore", invalid="ignore"):
-            z = ttg_features(history, goals) @ self.coef
+            z = features_from_scalars(scalars, goals) @ self.coef
         if not np.all(np.isfinite(z)):  # e.g. coordinates of 1e200 m
-            last = np.asarray(history)[-1].tolist()
-            raise PredictorError(f"learned time-to-go is not finite (last point {last} m)")
+            bad = np.asarray(scalars).reshape(-1, 6)[~np.isfinite(z)][0, :2].tolist()
+            raise PredictorError(f"learned time-to-go is not finite (last point {bad} m)")
         t = np.rint(np.exp(np.clip(z, 0.0, np.log(MAX_T_GO))))
         return np.clip(t, MIN_T_GO, MAX_T_GO).astype(np.int64)
 
@@ -155,9 +198,19 @@ class EndPointSampler:
     def sample(self, regions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """One goal point [m] per entry of ``regions`` (n,), shape (n, 2)."""
         regions = np.asarray(regions, np.int64).reshape(-1)
+        return self.sample_from(regions, rng.random((len(regions), 3)))
+
+    def sample_from(self, regions: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`sample` from given uniforms ``u`` (n, 3), the draws of :meth:`sample`.
+
+        One call can then serve the rows of many pedestrians, each of which drew its ``u``
+        from its own stream.
+        """
+        regions = np.asarray(regions, np.int64).reshape(-1)
         g = self.grid
-        cdf = np.cumsum(self.probs[regions], axis=1)
-        u = rng.random((len(regions), 3))
+        if not hasattr(self, "_cdf"):
+            object.__setattr__(self, "_cdf", np.cumsum(self.probs, axis=1))
+        cdf = self._cdf[regions]
         cell = np.minimum((cdf < u[:, :1] * cdf[:, -1:]).sum(axis=1), g * g - 1)
         ij = np.stack([cell % g, cell // g], axis=1) + u[:, 1:]
         return REGION_CORNERS[regions] + ij * (REGION_SIZE / g)

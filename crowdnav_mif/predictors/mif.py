@@ -59,7 +59,7 @@ from crowdnav_mif.predictors.base import (
     register_predictor,
     uniform_belief,
 )
-from crowdnav_mif.predictors.goal_stats import GoalStats
+from crowdnav_mif.predictors.goal_stats import GoalStats, history_scalars
 from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
 
 #: default ``filter_goal_slots`` per motion-model name (others: 10). With the WLSTM, 3 goal
@@ -78,10 +78,10 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
-              "early_forecast": "all", "backward_window": 0},
+              "early_forecast": "all", "backward_window": 0, "precision": "fp32"},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
-              "early_forecast": "kept", "backward_window": 20},
+              "early_forecast": "kept", "backward_window": 20, "precision": "fp32"},
 }
 #: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
 #: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window)
@@ -91,20 +91,24 @@ GOAL_SAMPLING = ("uniform", "empirical")
 INTENTION_PRIOR = ("uniform", "empirical")
 ANCHORS = ("cv", "lstm")
 EARLY_FORECAST = ("all", "kept")
+PRECISION = ("fp32", "bf16")
 
 
 def make_motion_model(
-    name: str, device: str = "cpu", weights_dir: str | None = None
+    name: str, device: str = "cpu", weights_dir: str | None = None, precision: str = "fp32"
 ) -> MotionModel:
-    """The motion model ``"ilm"`` or ``"wlstm"`` (shipped weights, or ``weights_dir``)."""
+    """The motion model ``"ilm"`` or ``"wlstm"`` (shipped weights, or ``weights_dir``).
+
+    ``precision`` ("fp32" | "bf16") is the WLSTM's recurrence dtype; the ILM has none.
+    """
     if name == "ilm":
         return ILMModel()
     if name == "wlstm":
         from crowdnav_mif.predictors.wlstm import WLSTMModel
 
         if weights_dir:
-            return WLSTMModel.from_dir(weights_dir, device=device)
-        return WLSTMModel.pretrained(device=device)
+            return WLSTMModel.from_dir(weights_dir, device=device, precision=precision)
+        return WLSTMModel.pretrained(device=device, precision=precision)
     raise KeyError(f"unknown motion model '{name}' (available: ilm, wlstm)")
 
 
@@ -155,6 +159,7 @@ class _Rows:
 
     inverse: np.ndarray  # (n_particles_used,) row index of each particle
     n: int  # number of rows
+    regions: np.ndarray  # (n,) intention of each row
 
 
 class MIFPredictor(Predictor):
@@ -177,7 +182,8 @@ class MIFPredictor(Predictor):
             raise ValueError(f"p_mutation must be in [0, 1], got {c['p_mutation']}")
         self._resolve_algorithm(c)
         self.motion: MotionModel = (
-            motion if motion is not None else make_motion_model(c["motion_model"], c["device"])
+            motion if motion is not None
+            else make_motion_model(c["motion_model"], c["device"], precision=c["precision"])
         )
         if c["filter_goal_slots"] is None:
             c["filter_goal_slots"] = FILTER_GOAL_SLOTS.get(getattr(self.motion, "name", ""), 10)
@@ -252,6 +258,9 @@ class MIFPredictor(Predictor):
             # last needed output (an approximation, docs/mif.md "Bounded backward window");
             # 0 = the whole nominal future to the goal (the exact model)
             "backward_window": None,
+            # WLSTM recurrences: "fp32" or "bf16" (bfloat16 LSTM states and weights, float32
+            # inputs, projection and nominal: docs/mif.md "bfloat16 recurrences")
+            "precision": None,
         }
 
     @staticmethod
@@ -265,7 +274,7 @@ class MIFPredictor(Predictor):
                 c[key] = value
         for key, allowed in (("time_to_go", TIME_TO_GO), ("goal_sampling", GOAL_SAMPLING),
                              ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS),
-                             ("early_forecast", EARLY_FORECAST)):
+                             ("early_forecast", EARLY_FORECAST), ("precision", PRECISION)):
             if c[key] not in allowed:
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
         if not float(c["anchor_confidence"]) >= 0:
@@ -361,28 +370,47 @@ class MIFPredictor(Predictor):
     # --- the filter --------------------------------------------------------------------------
 
     def _rows(
-        self, intention: np.ndarray, positions: np.ndarray, history: np.ndarray,
-        goals: list[np.ndarray], t_go: list[np.ndarray], k: int, rng: np.random.Generator,
-    ) -> _Rows:
-        """Deduplicate (intention, slot) rows (``k`` slots); append goals and times-to-go."""
-        key = intention * k + (positions % k)
-        uniq, inverse = np.unique(key, return_inverse=True)
-        regions = uniq // k
+        self, items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.random.Generator]],
+        k: int,
+    ) -> tuple[list[_Rows], np.ndarray, np.ndarray]:
+        """Deduplicated (intention, slot) rows of several pedestrians (``k`` slots each).
+
+        ``items``: per pedestrian ``(intentions, particle positions, history, rng)``. Each
+        pedestrian draws its goals from its own ``rng`` in the same order as alone; the
+        rest (goal lookup, learned time-to-go) runs once over every row.
+
+        Returns:
+            the rows of each pedestrian, goals (R, 2) [m] and times-to-go (R,) of all rows.
+        """
         c, gs = self.config, self.goal_stats
-        if c["goal_sampling"] == "empirical" and gs is not None:
-            g = gs.goals.sample(regions, rng)
-        else:
-            g = sample_in_regions(regions, rng)
-        goals.append(g)
-        if c["time_to_go"] == "learned" and gs is not None:
-            t_go.append(gs.time_to_go.predict(history, g))
-        else:
-            t_go.append(time_to_go(history, REGION_CENTRES, self.dt)[regions])
-        return _Rows(inverse=inverse.reshape(-1), n=len(uniq))
+        empirical = c["goal_sampling"] == "empirical" and gs is not None
+        learned = c["time_to_go"] == "learned" and gs is not None
+        rows, regs, us, goals, t_go, scalars = [], [], [], [], [], []
+        for intention, positions, history, rng in items:
+            key = intention * k + (positions % k)
+            uniq, inverse = np.unique(key, return_inverse=True)
+            regions = uniq // k
+            rows.append(_Rows(inverse=inverse.reshape(-1), n=len(uniq), regions=regions))
+            regs.append(regions)
+            if empirical:
+                us.append(rng.random((len(regions), 3)))
+            else:
+                goals.append(sample_in_regions(regions, rng))
+            if learned:
+                scalars.append(np.broadcast_to(np.array(history_scalars(history)),
+                                               (len(regions), 6)))
+            else:
+                t_go.append(time_to_go(history, REGION_CENTRES, self.dt)[regions])
+        if not rows:
+            return rows, np.zeros((0, 2)), np.zeros(0, np.int64)
+        g = gs.goals.sample_from(np.concatenate(regs), np.concatenate(us)) if empirical \
+            else np.concatenate(goals)
+        t = gs.time_to_go.predict_rows(np.concatenate(scalars), g) if learned \
+            else np.concatenate(t_go)
+        return rows, g, t
 
     def _call_model(
-        self, observed: list[np.ndarray], goals: list[np.ndarray], t_go: list[np.ndarray],
-        steps: int,
+        self, observed: list[np.ndarray], g: np.ndarray, t: np.ndarray, steps: int,
     ) -> np.ndarray:
         """One motion-model call; split only when rows x T_g exceeds ``max_row_steps``.
 
@@ -390,7 +418,6 @@ class MIFPredictor(Predictor):
         step), so a huge batch (e.g. 64 pedestrians at their first iteration: 21 760 rows)
         is cut into chunks of rows with similar T_g; normal batches are one call.
         """
-        g, t = np.concatenate(goals), np.concatenate(t_go)
         budget = int(self.config["max_row_steps"])
         kw: dict[str, Any] = {"max_steps": steps}
         window = int(self.config["backward_window"])
@@ -420,16 +447,13 @@ class MIFPredictor(Predictor):
         t_f, k = int(self.config["t_f"]), int(self.config["filter_goal_slots"])
         m = self.n_samples
         positions = np.arange(m)
+        pasts = [self.history(pid)[:-t_f] for pid in pids]
+        rows, goals, t_go = self._rows(
+            [(self._state[pid].intention, positions, past, self._rng(pid))
+             for pid, past in zip(pids, pasts, strict=True)], k)
         observed: list[np.ndarray] = []
-        goals: list[np.ndarray] = []
-        t_go: list[np.ndarray] = []
-        rows: list[_Rows] = []
-        for pid in pids:
-            past = self.history(pid)[:-t_f]
-            r = self._rows(self._state[pid].intention, positions, past, goals, t_go, k,
-                           self._rng(pid))
+        for past, r in zip(pasts, rows, strict=True):
             observed += [past] * r.n
-            rows.append(r)
         pred = self._call_model(observed, goals, t_go, t_f)
         self.last_filter_rows = len(observed)
         offset = 0
@@ -501,23 +525,37 @@ class MIFPredictor(Predictor):
         self._cache = (key, pred)
         return pred
 
-    def _predict(self, ids: np.ndarray, histories: list[np.ndarray], horizon: int) -> Prediction:
-        m = self.n_samples
+    def _forecast(
+        self, ids: np.ndarray, histories: list[np.ndarray], horizon: int
+    ) -> tuple[np.ndarray, list[_Rows], list[np.ndarray]]:
+        """Anchored forecasts of the distinct rows, and how particles map to them.
+
+        Returns the forecasts (R, horizon, 2) [m], the rows of each pedestrian and its
+        selected particles: what :meth:`_predict` expands to samples.
+        """
+        sel = [self._selected(self._state[pid]) for pid in ids.tolist()]
+        rows, goals, t_go = self._rows(
+            [(self._state[pid].intention[s], s, h, self._rng(pid))
+             for pid, s, h in zip(ids.tolist(), sel, histories, strict=True)],
+            int(self.config["goal_slots"]))
         observed: list[np.ndarray] = []
-        goals: list[np.ndarray] = []
-        t_go: list[np.ndarray] = []
-        rows, sel = [], []
-        for pid, h in zip(ids.tolist(), histories, strict=True):
-            st = self._state[pid]
-            s = self._selected(st)
-            r = self._rows(st.intention[s], s, h, goals, t_go, int(self.config["goal_slots"]),
-                           self._rng(pid))
+        for h, r in zip(histories, rows, strict=True):
             observed += [h] * r.n
-            rows.append(r)
-            sel.append(s)
         fut = self._call_model(observed, goals, t_go, horizon)
         self.last_forecast_rows = len(observed)
         n = len(ids)
+        if int(self.config["anchor_steps"]) > 0 and n:
+            # the blend is per pedestrian and step, so it is applied to the distinct rows
+            # before they are expanded to particles (the same numbers, fewer of them)
+            ref, share = self._anchor_terms(histories, [self._state[p].belief
+                                                        for p in ids.tolist()], horizon)
+            ped = np.repeat(np.arange(n), [r.n for r in rows])
+            fut = ref[ped] + share[ped] * (fut - ref[ped])
+        return fut, rows, sel
+
+    def _predict(self, ids: np.ndarray, histories: list[np.ndarray], horizon: int) -> Prediction:
+        m, n = self.n_samples, len(ids)
+        fut, rows, sel = self._forecast(ids, histories, horizon)
         positions = np.empty((n, m, horizon, 2))
         weights = np.zeros((n, m))
         intention = np.empty((n, m), np.int64)
@@ -528,43 +566,116 @@ class MIFPredictor(Predictor):
             intention[i] = self._state[pid].intention[s][pad]
             weights[i, : len(s)] = 1.0 / len(s)
             offset += r.n
-        if int(self.config["anchor_steps"]) > 0:
-            self._anchor(positions, histories, [self._state[p].belief for p in ids.tolist()])
         belief = np.stack([self._state[p].belief for p in ids.tolist()]) if n else uniform_belief(0)
         return Prediction(ids.copy(), positions, weights, intention, belief)
 
-    def _anchor(
-        self, positions: np.ndarray, histories: list[np.ndarray], beliefs: list[np.ndarray]
-    ) -> None:
-        """Blend the first ``anchor_steps`` from constant velocity into the forecast, in place.
+    def predict_summary(
+        self, horizon: int, sub: np.ndarray, top_n: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The per-intention summary of :meth:`predict` without the (n, M, horizon, 2) samples.
 
-        ``x_k = r_k + a_k (f_k - r_k)`` with ``a_k = min(k / anchor_steps, 1) c^g``: the first
-        steps follow the reference ``r`` (constant velocity over ``anchor_window`` steps, as
-        ``cv``, or the LSTM baseline), later ones the intention-driven forecast ``f``
-        (positions (n, S, H, 2) [m]). ``c`` is the belief's confidence (the mass of the top
+        What ``envs.forecast_frame.summarise(self.predict(horizon), spec)`` computes (group
+        weight = the selected particles' share, trajectory = their mean, the ``top_n`` most
+        probable intentions best first, ties to the lower index; to float rounding), from
+        the distinct rows: the forecast-cache build's path. The same random draws as
+        :meth:`predict`, which it replaces at this step (a cached :meth:`predict` of this
+        step is summarised instead).
+
+        Returns:
+            traj (n, top_n, len(sub), 2) [m], prob (n, top_n), label (n, top_n) (-1 none)
+            and belief (n, 34).
+        """
+        horizon = check_horizon(horizon)
+        sub = np.asarray(sub, np.int64)
+        n = len(self._ids)
+        traj = np.zeros((n, top_n, len(sub), 2))
+        prob = np.zeros((n, top_n))
+        label = np.full((n, top_n), -1, np.int64)
+        if n == 0:
+            return traj, prob, label, uniform_belief(0)
+        key = (self._n_updates, horizon, self._ids.tobytes())
+        if self._cache is not None and self._cache[0] == key:
+            return _summary_of(self._cache[1], sub, top_n)
+        ids = self._ids
+        fut, rows, sel = self._forecast(ids, [self.history(k) for k in ids.tolist()], horizon)
+        if not np.all(np.isfinite(fut)):
+            raise PredictorError(f"predictor '{self.name}' forecast non-finite positions")
+        fut = fut[:, sub]
+        k = min(top_n, N_INTENTIONS)
+        offset = 0
+        for i, (r, s) in enumerate(zip(rows, sel, strict=True)):
+            count = np.bincount(r.inverse, minlength=r.n).astype(np.float64)  # per row
+            row_int = r.regions
+            gw = np.bincount(row_int, weights=count, minlength=N_INTENTIONS) / len(s)
+            gpos = np.zeros((N_INTENTIONS, len(sub), 2))
+            np.add.at(gpos, row_int, (count / len(s))[:, None, None] * fut[offset:offset + r.n])
+            top = np.argsort(-gw, kind="stable")[:k]
+            p_top = gw[top]
+            valid = p_top > 0
+            traj[i, :k] = np.where(valid[:, None, None],
+                                   gpos[top] / np.maximum(p_top, 1e-12)[:, None, None], 0.0)
+            prob[i, :k] = p_top
+            label[i, :k] = np.where(valid, top, -1)
+            offset += r.n
+        belief = np.stack([self._state[p].belief for p in ids.tolist()])
+        return traj, prob, label, belief
+
+    def _anchor_terms(
+        self, histories: list[np.ndarray], beliefs: list[np.ndarray], horizon: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Reference ``r`` (n, H, 2) and intention-driven share ``a`` (n, H, 1) of the blend.
+
+        A forecast ``f`` becomes ``x_k = r_k + a_k (f_k - r_k)`` with ``a_k = min(k /
+        anchor_steps, 1) c^g``: the first steps follow the reference ``r`` (constant velocity
+        over ``anchor_window`` steps, as ``cv``, or the LSTM baseline), later ones the
+        intention-driven forecast. ``c`` is the belief's confidence (the mass of the top
         intention and its ring neighbours), ``g = anchor_confidence`` (0: ``c^g = 1``): an
         undecided filter leans on the reference longer.
         """
-        horizon, w = positions.shape[2], int(self.config["anchor_window"])
+        w, n = int(self.config["anchor_window"]), len(histories)
         k = np.arange(1, horizon + 1, dtype=np.float64)
         a = np.minimum(k / int(self.config["anchor_steps"]), 1.0)[None, :, None]
         if self._anchor_model is not None:
-            ids = np.arange(len(histories), dtype=np.int64)
+            ids = np.arange(n, dtype=np.int64)
             ref = self._anchor_model._predict(ids, histories, horizon).positions[:, 0]
         else:
-            ref = np.empty((len(histories), horizon, 2))
+            ref = np.empty((n, horizon, 2))
             for i, h in enumerate(histories):
                 j = min(w, len(h) - 1)
                 v = (h[-1] - h[-1 - j]) / j if j > 0 else np.zeros(2)
                 ref[i] = h[-1] + k[:, None] * v
         g = float(self.config["anchor_confidence"])
-        share = np.broadcast_to(a[None], (len(histories), *a.shape))
-        if g > 0 and len(histories):
+        share = np.broadcast_to(a, (n, horizon, 1))
+        if g > 0 and n:
             b = np.stack(beliefs)
             top = np.argmax(b, axis=1)[:, None] + np.array([-1, 0, 1])[None, :]
             conf = np.take_along_axis(b, top % N_INTENTIONS, axis=1).sum(axis=1)
-            share = a[None] * (np.minimum(conf, 1.0) ** g)[:, None, None, None]
-        positions[:] = ref[:, None] + share * (positions - ref[:, None])
+            share = a * (np.minimum(conf, 1.0) ** g)[:, None, None]
+        return ref, share
+
+
+def _summary_of(pred: Prediction, sub: np.ndarray, top_n: int):
+    """:meth:`MIFPredictor.predict_summary` of a finished prediction.
+
+    Every sample is labelled: weight per intention, weighted mean trajectory, the top
+    ``top_n`` in stable order.
+    """
+    n, k = len(pred.ids), min(top_n, N_INTENTIONS)
+    traj = np.zeros((n, top_n, len(sub), 2))
+    prob = np.zeros((n, top_n))
+    label = np.full((n, top_n), -1, np.int64)
+    for i in range(n):
+        w, lab = pred.weights[i], pred.intention[i]
+        gw = np.bincount(lab, weights=w, minlength=N_INTENTIONS)
+        gpos = np.zeros((N_INTENTIONS, len(sub), 2))
+        np.add.at(gpos, lab, w[:, None, None] * pred.positions[i][:, sub])
+        top = np.argsort(-gw, kind="stable")[:k]
+        valid = gw[top] > 0
+        traj[i, :k] = np.where(valid[:, None, None],
+                               gpos[top] / np.maximum(gw[top], 1e-12)[:, None, None], 0.0)
+        prob[i, :k] = gw[top]
+        label[i, :k] = np.where(valid, top, -1)
+    return traj, prob, label, pred.belief.copy()
 
 
 register_predictor("mif-ilm")(MIFPredictor)

@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
-from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
+from torch.nn import functional as F
+from torch.nn.utils.rnn import pack_padded_sequence
 
 from crowdnav_mif.predictors.base import Prediction, Predictor, register_predictor
 from crowdnav_mif.predictors.ilm import goal_conditioned_prediction, ilm_future
@@ -52,6 +53,9 @@ STAGE_THRESHOLDS: tuple[float, float, float] = (0.125, 0.375, 0.625)
 PREFIX_CACHE: int = 4096
 #: a history may extend a cached one by up to this many points [steps]
 PREFIX_EXTEND: int = 24
+#: dtype of the fast path's recurrences: "fp32" (exact up to rounding) or "bf16" (bfloat16
+#: recurrences with float32 inputs, projection and nominal; docs/mif.md "bfloat16 recurrences")
+PRECISIONS: dict[str, torch.dtype] = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
 
 def select_stage(obs_len: np.ndarray, t_go: np.ndarray) -> np.ndarray:
@@ -71,12 +75,16 @@ def nominal_trajectory(history: np.ndarray, goal: np.ndarray, t_go: int) -> np.n
 class _FastStage:
     """Inference form of one :class:`WarpLSTM`: embedding folded in, directions split."""
 
-    def __init__(self, net: WarpLSTM) -> None:
+    def __init__(self, net: WarpLSTM, dtype: torch.dtype = torch.float32) -> None:
         h = net.hidden
+        #: dtype of the two recurrences (the output projection stays float32)
+        self.dtype = dtype
         self.scale = net.scale
         self.centre = net.centre.detach().double().cpu().numpy()
         w_e, b_e = net.embed.weight.detach(), net.embed.bias.detach()
-        self.fwd, self.bwd = nn.LSTM(2, h, batch_first=True), nn.LSTM(2, h, batch_first=True)
+        # time-major (batch_first=False): the (steps, rows, H) outputs are then contiguous,
+        # which makes their projection several times cheaper than on the transposed view
+        self.fwd, self.bwd = nn.LSTM(2, h), nn.LSTM(2, h)
         for lstm, src in ((self.fwd, net.fwd), (self.bwd, net.bwd)):
             w_ih = src.weight_ih_l0.detach()
             with torch.no_grad():
@@ -84,9 +92,12 @@ class _FastStage:
                 lstm.bias_ih_l0.copy_(w_ih @ b_e + src.bias_ih_l0)
                 lstm.weight_hh_l0.copy_(src.weight_hh_l0)
                 lstm.bias_hh_l0.copy_(src.bias_hh_l0)
-            lstm.to(net.centre.device).eval()
-        out_w = (net.out.weight.detach() * self.scale).T  # (2H, 2)
-        self.out_w_f, self.out_w_b = out_w[:h].contiguous(), out_w[h:].contiguous()
+            lstm.to(net.centre.device, dtype).eval()
+        out_w = net.out.weight.detach() * self.scale  # (2, 2H)
+        # (2, H) per direction, in the recurrences' dtype: F.linear on the (rows, steps, H)
+        # states, with no float copy of them (a thin (H, 2) matmul is 4x slower)
+        self.out_w_f = out_w[:, :h].contiguous().to(dtype)
+        self.out_w_b = out_w[:, h:].contiguous().to(dtype)
         self.out_b = net.out.bias.detach() * self.scale
         self.device = net.centre.device
         #: forward-direction states after whole histories, keyed by the history's bytes
@@ -96,12 +107,13 @@ class _FastStage:
         z = (xy - self.centre) / self.scale
         return torch.from_numpy(z.astype(np.float32)).to(self.device)
 
-    def _run(self, lstm: nn.LSTM, xy: np.ndarray, lengths: np.ndarray, state=None):
+    def _final_state(self, lstm: nn.LSTM, xy: np.ndarray, lengths: np.ndarray, state=None):
+        """(h, c) after each row's last point of right-padded rows ``xy`` (B, T, 2) [m]."""
         packed = pack_padded_sequence(
-            self._tensor(xy), torch.from_numpy(lengths), batch_first=True, enforce_sorted=False
+            self._tensor(xy).to(self.dtype), torch.from_numpy(lengths), batch_first=True,
+            enforce_sorted=False,
         )
-        out, hc = lstm(packed, state)
-        return pad_packed_sequence(out, batch_first=True)[0], hc
+        return lstm(packed, state)[1]
 
     def _prefix_states(self, hists: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
         """Forward-direction (h, c) after each whole history, shapes (1, U, H).
@@ -111,7 +123,7 @@ class _FastStage:
         same recurrence, so the same result up to float32 rounding.
         """
         hid = self.fwd.hidden_size
-        h_out = torch.zeros(1, len(hists), hid, device=self.device)
+        h_out = torch.zeros(1, len(hists), hid, device=self.device, dtype=self.dtype)
         c_out = torch.zeros_like(h_out)
         todo, starts_h, starts_c, parts = [], [], [], []
         for i, h in enumerate(hists):
@@ -127,7 +139,7 @@ class _FastStage:
                 if start is not None:
                     rest = h[-k:]
                     break
-            zero = torch.zeros(hid, device=self.device)
+            zero = torch.zeros(hid, device=self.device, dtype=self.dtype)
             starts_h.append(start[0] if start is not None else zero)
             starts_c.append(start[1] if start is not None else zero)
             todo.append(i)
@@ -139,9 +151,9 @@ class _FastStage:
                 pad[j, : len(r)] = r
             state = (torch.stack(starts_h)[None], torch.stack(starts_c)[None])
             if lens.min() == lens.max():  # the usual case (every history 2 points longer)
-                _, (hn, cn) = self.fwd(self._tensor(pad), state)
+                _, (hn, cn) = self.fwd(self._tensor(pad).to(self.dtype).transpose(0, 1), state)
             else:
-                _, (hn, cn) = self._run(self.fwd, pad, lens, state)
+                hn, cn = self._final_state(self.fwd, pad, lens, state)
             for j, i in enumerate(todo):
                 h_out[:, i], c_out[:, i] = hn[:, j], cn[:, j]
                 self._prefix[hists[i].tobytes()] = (hn[0, j].clone(), cn[0, j].clone())
@@ -177,10 +189,10 @@ class _FastStage:
         # first n_fwd nominal steps.
         k = torch.arange(1, m + 1, dtype=torch.float32, device=self.device)[None, :]
         x_f = z_last + torch.clamp(k / t_f32, max=1.0)[..., None] * z_dir
-        h_f, _ = self.fwd(x_f, state)
+        h_f, _ = self.fwd(x_f.to(self.dtype).transpose(0, 1), state)  # (m, R, H)
         # Project each direction's states to its share of the 2-d offset before gathering
         # (the output layer is linear: gamma(h->, h<-) = W-> h-> + W<- h<- + b).
-        off = h_f @ self.out_w_f + self.out_b  # (R, m, 2)
+        off = (F.linear(h_f, self.out_w_f).float() + self.out_b).transpose(0, 1).contiguous()
         # Backward: over the nominal future only, fed reversed within each row's T_g (input i
         # is future step T_g - i), in buckets of similar T_g so that little padding is
         # computed; future step j + 1 is the backward output at index T_g - 1 - j.
@@ -193,10 +205,12 @@ class _FastStage:
             i = torch.arange(n, dtype=torch.float32, device=self.device)[None, :]
             t_b = t_f32[r_idx]
             frac = torch.clamp((s0_f32[r_idx] - i) / t_b, min=0.0)[..., None]
-            out_b, _ = self.bwd(z_last[r_idx] + frac * z_dir[r_idx])
-            flat = back_idx[rows] + n * np.arange(len(rows))[:, None]  # into (R_b * n, H)
-            h_b = out_b.reshape(-1, out_b.shape[-1])[torch.from_numpy(flat.reshape(-1))]
-            off[r_idx] += (h_b @ self.out_w_b).reshape(len(rows), m, 2)
+            out_b, _ = self.bwd((z_last[r_idx] + frac * z_dir[r_idx]).to(self.dtype)
+                                .transpose(0, 1))  # (n, R_b, H)
+            # project first (R_b, n, 2), then gather the m needed steps of each row
+            p_b = F.linear(out_b, self.out_w_b).float().transpose(0, 1).reshape(-1, 2)
+            flat = back_idx[rows] + n * np.arange(len(rows))[:, None]  # into (R_b * n, 2)
+            off[r_idx] += p_b[torch.from_numpy(flat.reshape(-1))].reshape(len(rows), m, 2)
         warped = nominal + off.double().cpu().numpy()
         hold = np.minimum(np.arange(length)[None, :], n_fwd[:, None] - 1)
         return np.take_along_axis(warped, hold[..., None], axis=1)
@@ -248,31 +262,36 @@ class WLSTMModel:
     supports_backward_window = True
 
     def __init__(
-        self, nets: Sequence[WarpLSTM], digests: Sequence[str] | None = None, device: str = "cpu"
+        self, nets: Sequence[WarpLSTM], digests: Sequence[str] | None = None, device: str = "cpu",
+        precision: str = "fp32",
     ) -> None:
         if len(nets) != len(WLSTM_STAGES):
             raise ValueError(f"need {len(WLSTM_STAGES)} stage networks, got {len(nets)}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
         self.device = str(device)
+        self.precision = precision
         self.nets = [n.to(self.device).eval() for n in nets]
         self.digests = list(digests) if digests is not None else ["unknown"] * len(nets)
-        self._fast = [_FastStage(n) for n in self.nets]
+        self._fast = [_FastStage(n, PRECISIONS[precision]) for n in self.nets]
 
     # --- construction ---------------------------------------------------------------------
 
     @classmethod
-    def from_dir(cls, weights_dir: str | Path, device: str = "cpu") -> WLSTMModel:
+    def from_dir(cls, weights_dir: str | Path, device: str = "cpu",
+                 precision: str = "fp32") -> WLSTMModel:
         """Load ``wlstm_0.pt`` ... ``wlstm_75.pt`` from ``weights_dir`` (each its own stage)."""
         nets, digests = [], []
         for stage in WLSTM_STAGES:
             net, meta = load_net(Path(weights_dir) / f"wlstm_{stage}.pt", "wlstm", stage, device)
             nets.append(net)
             digests.append(meta["sha256"])
-        return cls(nets, digests, device)
+        return cls(nets, digests, device, precision)
 
     @classmethod
-    def pretrained(cls, device: str = "cpu") -> WLSTMModel:
+    def pretrained(cls, device: str = "cpu", precision: str = "fp32") -> WLSTMModel:
         """The shipped weights (``crowdnav_mif/weights/wlstm_*.pt``)."""
-        return cls.from_dir(WEIGHTS_DIR, device)
+        return cls.from_dir(WEIGHTS_DIR, device, precision)
 
     @classmethod
     def untrained(cls, seed: int = 0, identity: bool = False, device: str = "cpu") -> WLSTMModel:
@@ -292,12 +311,15 @@ class WLSTMModel:
         return cls(nets, [f"{tag}-{s}" for s in WLSTM_STAGES], device)
 
     def cache_key(self) -> dict[str, Any]:
-        """Name, thresholds and the weight digest of each stage."""
-        return {
+        """Name, thresholds, the weight digest of each stage and (if not fp32) the precision."""
+        key = {
             "name": self.name,
             "thresholds": list(STAGE_THRESHOLDS),
             "stages": {str(s): d for s, d in zip(WLSTM_STAGES, self.digests, strict=True)},
         }
+        if self.precision != "fp32":  # fp32 keys stay those of before
+            key["precision"] = self.precision
+        return key
 
     # --- inference ------------------------------------------------------------------------
 
@@ -395,8 +417,12 @@ def _group_histories(observed: Sequence[np.ndarray]) -> tuple[np.ndarray, list[n
     by_id: dict[int, int] = {}
     by_content: dict[tuple[int, bytes], int] = {}
     hists: list[np.ndarray] = []
-    idx = np.empty(len(observed), np.int64)
+    idx: list[int] = []
+    prev, g_prev = None, -1
     for b, h in enumerate(observed):
+        if h is prev:  # rows of one pedestrian share its history object (the MIF's case)
+            idx.append(g_prev)
+            continue
         g = by_id.get(id(h))
         if g is None:
             a = np.ascontiguousarray(h, np.float64).reshape(-1, 2)
@@ -406,8 +432,9 @@ def _group_histories(observed: Sequence[np.ndarray]) -> tuple[np.ndarray, list[n
             if g == len(hists):
                 hists.append(a)
             by_id[id(h)] = g
-        idx[b] = g
-    return idx, hists
+        idx.append(g)
+        prev, g_prev = h, g
+    return np.array(idx, np.int64), hists
 
 
 @register_predictor("wlstm")

@@ -36,6 +36,7 @@ from crowdnav_mif.data import load_dataset
 from crowdnav_mif.data.splits import project_split
 from crowdnav_mif.evaluation.windows import WindowSpec, run_filtering
 from crowdnav_mif.predictors import make_predictor
+from crowdnav_mif.predictors.mif import make_motion_model
 
 
 def motion(kind: str, notes: list[str], weights_dir: str | None = None):
@@ -56,6 +57,9 @@ def motion(kind: str, notes: list[str], weights_dir: str | None = None):
         return WLSTMModel.untrained(seed=0, identity=True)
 
 
+#: motion models of other precisions than the one given (``+precision=bf16`` overrides)
+_MODELS: dict = {}
+
 #: (forecast goal slots, filter goal slots): plain 340-row computation first
 VARIANTS: tuple[tuple[int, int], ...] = ((340, 340), (10, 10), (10, 3), (10, 1))
 
@@ -72,6 +76,9 @@ def _steady(model, kind: str, tracks, n: int, slots: tuple, t_obs: int = 60):
         for kv in overrides:
             k, v = kv.split("=")
             extra[k] = int(v) if v.isdigit() else v
+    if extra.get("precision", "fp32") != getattr(model, "precision", "fp32"):
+        model = _MODELS.setdefault((kind, extra["precision"]), make_motion_model(
+            kind, precision=extra["precision"]))
     pred = make_predictor(f"mif-{kind}", motion=model, goal_slots=slots[0],
                           filter_goal_slots=slots[1], **extra)
     pred.reset(np.random.default_rng(0))

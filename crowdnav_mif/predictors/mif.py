@@ -29,7 +29,7 @@ particles would get no weight in the prediction, so forecasting them is wasted).
 Speed (the MIF runs inside an RL loop): every filter iteration makes *one* motion-model
 call for all due pedestrians, and every :meth:`predict` one call for all present ones.
 Goals are drawn per (intention, slot), the slot being the particle's position modulo
-``goal_slots`` (forecasts, default 10) or ``filter_goal_slots`` (the filter's truncated
+``goal_slots`` (forecasts: paper 10, tuned 3) or ``filter_goal_slots`` (the filter's truncated
 prediction, default 3 with the WLSTM and 10 with the ILM: :data:`FILTER_GOAL_SLOTS`) after
 particles are sorted by intention: particles sharing intention and slot share the goal
 sample and hence the forecast, so rows are deduplicated. Each particle's goal is still
@@ -78,14 +78,17 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
-              "early_forecast": "all", "backward_window": 0, "precision": "fp32"},
+              "early_forecast": "all", "backward_window": 0, "precision": "fp32",
+              "goal_slots": 10},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
-              "early_forecast": "kept", "backward_window": 20, "precision": "fp32"},
+              "early_forecast": "kept", "backward_window": 10, "precision": "bf16",
+              "goal_slots": 3},
 }
 #: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
-#: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window)
-VERSION: int = 2
+#: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window;
+#: 3: batched goal and time-to-go rows, time-major WLSTM projection)
+VERSION: int = 3
 TIME_TO_GO = ("heuristic", "learned")
 GOAL_SAMPLING = ("uniform", "empirical")
 INTENTION_PRIOR = ("uniform", "empirical")
@@ -180,11 +183,18 @@ class MIFPredictor(Predictor):
         self.name = f"mif-{c['motion_model']}"
         if not 0.0 <= float(c["p_mutation"]) <= 1.0:
             raise ValueError(f"p_mutation must be in [0, 1], got {c['p_mutation']}")
+        asked_precision = c["precision"]
         self._resolve_algorithm(c)
         self.motion: MotionModel = (
             motion if motion is not None
             else make_motion_model(c["motion_model"], c["device"], precision=c["precision"])
         )
+        runs = getattr(self.motion, "precision", None)
+        if motion is not None and runs is not None and runs != c["precision"]:
+            if asked_precision is not None:  # asked for explicitly: a contradiction
+                raise ValueError(f"precision {asked_precision!r} but the given motion model "
+                                 f"runs {runs!r}")
+            c["precision"] = runs  # the config says what is computed
         if c["filter_goal_slots"] is None:
             c["filter_goal_slots"] = FILTER_GOAL_SLOTS.get(getattr(self.motion, "name", ""), 10)
         if min(int(c[k]) for k in ("n_particles", "goal_slots", "filter_goal_slots", "t_f")) < 1:
@@ -229,7 +239,9 @@ class MIFPredictor(Predictor):
             "t_f": 20,  # [steps] truncated window of the weight update
             "filter_every": 2,  # [updates] between filter iterations
             "warmup": 2,  # [steps] minimum truncated history (>= 2 for a speed estimate)
-            "goal_slots": 10,  # goal samples per intention in forecasts (M = plain rows)
+            # goal samples per intention in forecasts (M = plain rows); None = the algorithm's
+            # (paper 10, tuned 3: docs/mif.md "Fast full-strength MIF-WLSTM")
+            "goal_slots": None,
             # the same in the truncated filter prediction; None = FILTER_GOAL_SLOTS of the
             # motion model (WLSTM 3, otherwise 10)
             "filter_goal_slots": None,

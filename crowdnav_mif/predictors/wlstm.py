@@ -40,7 +40,6 @@ import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
-from torch.nn.utils.rnn import pack_padded_sequence
 
 from crowdnav_mif.predictors.base import Prediction, Predictor, register_predictor
 from crowdnav_mif.predictors.ilm import goal_conditioned_prediction, ilm_future
@@ -107,14 +106,6 @@ class _FastStage:
         z = (xy - self.centre) / self.scale
         return torch.from_numpy(z.astype(np.float32)).to(self.device)
 
-    def _final_state(self, lstm: nn.LSTM, xy: np.ndarray, lengths: np.ndarray, state=None):
-        """(h, c) after each row's last point of right-padded rows ``xy`` (B, T, 2) [m]."""
-        packed = pack_padded_sequence(
-            self._tensor(xy).to(self.dtype), torch.from_numpy(lengths), batch_first=True,
-            enforce_sorted=False,
-        )
-        return lstm(packed, state)[1]
-
     def _prefix_states(self, hists: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
         """Forward-direction (h, c) after each whole history, shapes (1, U, H).
 
@@ -146,14 +137,20 @@ class _FastStage:
             parts.append(rest)
         if todo:
             lens = np.array([len(r) for r in parts], np.int64)
-            pad = np.zeros((len(parts), int(lens.max()), 2))
-            for j, r in enumerate(parts):
-                pad[j, : len(r)] = r
-            state = (torch.stack(starts_h)[None], torch.stack(starts_c)[None])
-            if lens.min() == lens.max():  # the usual case (every history 2 points longer)
-                _, (hn, cn) = self.fwd(self._tensor(pad).to(self.dtype).transpose(0, 1), state)
-            else:
-                hn, cn = self._final_state(self.fwd, pad, lens, state)
+            s_h, s_c = torch.stack(starts_h)[None], torch.stack(starts_c)[None]
+            hn = torch.empty_like(s_h)
+            cn = torch.empty_like(s_c)
+            # one unpacked run per distinct length: a row's state then comes from the same
+            # kernel calls whatever else is in the batch (a packed run over mixed lengths
+            # rounds differently in bfloat16, which made a track's forecasts depend on its
+            # batch)
+            for n in np.unique(lens).tolist():
+                grp = np.flatnonzero(lens == n)
+                x = np.stack([parts[j] for j in grp.tolist()])  # (G, n, 2)
+                g_t = torch.from_numpy(grp).to(self.device)
+                _, (h_g, c_g) = self.fwd(self._tensor(x).to(self.dtype).transpose(0, 1),
+                                         (s_h[:, g_t].contiguous(), s_c[:, g_t].contiguous()))
+                hn[:, g_t], cn[:, g_t] = h_g, c_g
             for j, i in enumerate(todo):
                 h_out[:, i], c_out[:, i] = hn[:, j], cn[:, j]
                 self._prefix[hists[i].tobytes()] = (hn[0, j].clone(), cn[0, j].clone())

@@ -11,6 +11,11 @@ predictor forecasts and is scored against the track's own future:
 - ``h50``: the next 50 steps (5 s), windows with >= 50 future points only;
 - ``end``: the whole rest of the track (at least 20 steps).
 
+``WindowSpec(horizons=PLANNER_HORIZONS)`` also scores ``h10``, ``h30`` and ``h40`` (1, 3 and
+4 s, the planner's horizons), each on the windows with that many future points; 2 s stays
+first, so the windows are the same. The default spec (and so the fingerprints of saved
+evaluation chunks) is unchanged.
+
 IEA uses the belief at the window; "final" means the last window of each track (the paper's
 "final iteration"), "all" the mean over windows. Tracks are run ``concurrency`` at a time as
 concurrently present pedestrians (batched motion-model calls), admitted on global steps that
@@ -31,6 +36,9 @@ from crowdnav_mif import metrics
 from crowdnav_mif.data.types import Track
 from crowdnav_mif.predictors.base import Prediction, Predictor
 
+#: [steps] 2 s first (it decides which windows exist), then 1, 3, 4 and 5 s
+PLANNER_HORIZONS: tuple[int, ...] = (20, 10, 30, 40, 50)
+
 
 @dataclass(frozen=True)
 class WindowSpec:
@@ -39,7 +47,8 @@ class WindowSpec:
     Attributes:
         first: first observation cut [points] (T_f + warmup of the MIF).
         stride: steps between cuts of one track.
-        horizons: fixed horizons [steps]; the first one is required for a window to exist.
+        horizons: fixed horizons [steps]; the first one is required for a window to exist,
+            the others are scored where the window has that many future points.
         end: also score the rest of each track (``"end"``).
         ntis: NTI subsets scored for predictors with intentions.
         nll_horizons: horizons whose NLL is computed (KDE per step: the costly metric).

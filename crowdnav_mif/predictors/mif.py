@@ -61,6 +61,7 @@ from crowdnav_mif.predictors.base import (
 )
 from crowdnav_mif.predictors.goal_stats import GoalStats
 from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
+from crowdnav_mif.predictors.spread import SPREAD_METHODS, SpreadParams, apply_spread
 
 #: default ``filter_goal_slots`` per motion-model name (others: 10). With the WLSTM, 3 goal
 #: samples per intention in the filter's truncated prediction meet the speed targets, and on
@@ -74,14 +75,16 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 #: uniform in the region, no anchoring): Tables I-III. "tuned" uses the statistics fitted on
 #: the train split (:mod:`.goal_stats`) and blends the first ``anchor_steps`` of each
 #: forecast from constant velocity into the intention-driven one (docs/mif.md, "Tuned
-#: MIF"; chosen on the validation split).
+#: MIF"; chosen on the validation split), then widens each intention group's samples about
+#: its weighted mean by a residual spread fitted on the train split (:mod:`.spread`,
+#: docs/mif.md "Calibrated samples").
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
-              "early_forecast": "all", "backward_window": 0},
+              "early_forecast": "all", "backward_window": 0, "spread": "none"},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
-              "early_forecast": "kept", "backward_window": 20},
+              "early_forecast": "kept", "backward_window": 20, "spread": "residual"},
 }
 #: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
 #: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window)
@@ -252,6 +255,11 @@ class MIFPredictor(Predictor):
             # last needed output (an approximation, docs/mif.md "Bounded backward window");
             # 0 = the whole nominal future to the goal (the exact model)
             "backward_window": None,
+            # calibration of the forecast samples about each intention group's weighted
+            # mean (:mod:`.spread`, docs/mif.md "Calibrated samples"): "none" | a method of
+            # ``spread.SPREAD_METHODS``, with its parameters fitted on the train split
+            "spread": None,
+            "spread_params": None,  # path of the fitted parameters; None = shipped file
         }
 
     @staticmethod
@@ -265,7 +273,8 @@ class MIFPredictor(Predictor):
                 c[key] = value
         for key, allowed in (("time_to_go", TIME_TO_GO), ("goal_sampling", GOAL_SAMPLING),
                              ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS),
-                             ("early_forecast", EARLY_FORECAST)):
+                             ("early_forecast", EARLY_FORECAST),
+                             ("spread", SPREAD_METHODS)):
             if c[key] not in allowed:
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
         if not float(c["anchor_confidence"]) >= 0:
@@ -278,6 +287,9 @@ class MIFPredictor(Predictor):
     def cache_key(self) -> dict[str, Any]:
         """Name, config and the motion model's weight digests."""
         key = super().cache_key()
+        if self.config["spread"] == "none":  # keys of configs without it stay as they were
+            key["config"] = {k: v for k, v in key["config"].items()
+                             if k not in ("spread", "spread_params")}
         key["version"] = VERSION
         mk = getattr(self.motion, "cache_key", None)
         key["motion"] = mk() if callable(mk) else {"name": getattr(self.motion, "name", "?")}
@@ -285,6 +297,8 @@ class MIFPredictor(Predictor):
             key["goal_stats"] = self.goal_stats.digest()
         if self._anchor_model is not None:
             key["anchor_model"] = self._anchor_model.cache_key()
+        if self._spread_params() is not None:
+            key["spread_params"] = self._spread_params().digest()
         return key
 
     @property
@@ -530,6 +544,7 @@ class MIFPredictor(Predictor):
             offset += r.n
         if int(self.config["anchor_steps"]) > 0:
             self._anchor(positions, histories, [self._state[p].belief for p in ids.tolist()])
+        positions = self._spread(positions, weights, intention, histories)
         belief = np.stack([self._state[p].belief for p in ids.tolist()]) if n else uniform_belief(0)
         return Prediction(ids.copy(), positions, weights, intention, belief)
 
@@ -565,6 +580,32 @@ class MIFPredictor(Predictor):
             conf = np.take_along_axis(b, top % N_INTENTIONS, axis=1).sum(axis=1)
             share = a[None] * (np.minimum(conf, 1.0) ** g)[:, None, None, None]
         positions[:] = ref[:, None] + share * (positions - ref[:, None])
+
+    def _spread(
+        self, positions: np.ndarray, weights: np.ndarray, intention: np.ndarray,
+        histories: list[np.ndarray],
+    ) -> np.ndarray:
+        """Calibrate the samples (:func:`.spread.apply_spread`, config ``spread``), in place.
+
+        Each intention group is widened about its weighted mean by the per-step values
+        fitted on the train split; weights, intentions and group means are unchanged.
+        """
+        method = self.config["spread"]
+        if method == "none":
+            return positions
+        origins = np.stack([h[-1] for h in histories]) if histories else np.zeros((0, 2))
+        return apply_spread(positions, weights, intention, method, self._spread_params(),
+                            origins)
+
+    def _spread_params(self) -> SpreadParams | None:
+        """The fitted spread values (loaded and verified once), None for ``"none"``."""
+        if self.config["spread"] == "none":
+            return None
+        loaded = getattr(self, "_spread_loaded", None)
+        if loaded is None:
+            loaded = self._spread_loaded = SpreadParams.load(self.config["spread_params"])
+            loaded.per_step(self.config["spread"], 1)  # the method has values: fail early
+        return loaded
 
 
 register_predictor("mif-ilm")(MIFPredictor)

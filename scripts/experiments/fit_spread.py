@@ -227,9 +227,7 @@ def main() -> None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "calibration_val.md").write_text(md, encoding="utf-8")
         doc = {"rows": rows, "train_rows": train_rows, "card": card,
-               "values": {k: v.tolist() for k, v in values.items()},
-               "grid_train": {k: {"nll": v[0].tolist(), "oe": v[1].tolist()}
-                              for k, v in tables.items()}}
+               "values": {k: v.tolist() for k, v in values.items()}}
         (out / "calibration_val.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
 
 

@@ -156,24 +156,24 @@ def _finite_json(x: Any) -> bool:
 
 
 def group_factors(
-    dev: np.ndarray, w: np.ndarray, method: str, values: np.ndarray,
+    var: np.ndarray, method: str, values: np.ndarray,
     mean: np.ndarray | None = None, origin: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Per-step factors (H,) of one group from its deviations ``dev`` (S, H, 2) [m].
+    """Per-step factors (H,) of one group from its per-axis variance ``var`` (H,) [m^2].
 
-    ``w`` (S,) are the group's normalised weights, ``values`` (H,) the method's per-step
-    values (``scale``: the factors themselves; ``residual``: ``r_k`` [m]; ``distance``:
-    ``rho_k``, with the group ``mean`` (H, 2) and the last observed position ``origin`` (2,)).
+    ``values`` (H,) are the method's per-step values (``scale``: the factors themselves;
+    ``residual``: ``r_k`` [m]; ``distance``: ``rho_k``, with the group mean ``mean`` (H, 2)
+    and the last observed position ``origin`` (2,) [m]).
     """
     if method == "scale":
         return values
+    r = values
     if method == "distance":
         path = np.concatenate([origin[None], mean])
-        values = values * np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))
-    v = np.einsum("s,shd->h", w, dev**2) / 2.0  # per-axis variance [m^2]
-    out = np.ones_like(values)
-    pos = v > 1e-18
-    out[pos] = np.sqrt(1.0 + values[pos] ** 2 / v[pos])
+        r = r * np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))
+    out = np.ones_like(var)
+    pos = var > 1e-18
+    out[pos] = np.sqrt(1.0 + r[pos] ** 2 / var[pos])
     return out
 
 
@@ -185,7 +185,8 @@ def apply_spread(
 
     Args:
         positions: (n, S, H, 2) samples [m]; changed in place.
-        weights: (n, S) sample weights (zero = padding: moved with its group, not counted).
+        weights: (n, S) sample weights (zero = padding: moved with its group, not counted;
+            a group without weight is left as it is).
         intention: (n, S) sample intentions (the groups).
         method: one of :data:`SPREAD_METHODS`; ``"none"`` leaves the samples as they are.
         params: the fitted values (needed unless ``method`` is ``"none"``).
@@ -198,16 +199,27 @@ def apply_spread(
     if method == "distance" and origins is None:
         raise PredictorError("spread method 'distance' needs the last observed positions")
     values = params.per_step(method, positions.shape[2])
+    moved = np.flatnonzero(values != (1.0 if method == "scale" else 0.0))
+    if len(moved) == 0:
+        return positions
+    steps = slice(0, int(moved[-1]) + 1)  # the steps after the last moved one stay as they are
+    values = values[steps]
     for i in range(positions.shape[0]):
         w_i, g_i = weights[i], intention[i]
-        for g in np.unique(g_i[w_i > 0]).tolist():
-            members = np.flatnonzero(g_i == g)
-            w = w_i[members]
-            w = w / w.sum()
-            x = positions[i, members]
-            mean = np.einsum("s,shd->hd", w, x)
-            dev = x - mean[None]
-            f = group_factors(dev, w, method, values, mean,
+        groups = np.unique(g_i[w_i > 0])
+        if len(groups) == 1 and np.all(g_i == groups[0]):  # one group (NTI 1): no copies
+            parts: list[Any] = [slice(None)]
+        else:
+            parts = [np.flatnonzero(g_i == g) for g in groups.tolist()]
+        for members in parts:
+            w = w_i[members] / w_i[members].sum()
+            x = positions[i, members, steps]
+            mean = np.tensordot(w, x, axes=1)  # (H, 2)
+            dev = x - mean
+            var = np.tensordot(w, np.einsum("shd,shd->sh", dev, dev), axes=1) / 2.0
+            f = group_factors(var, method, values, mean,
                               None if origins is None else origins[i])
-            positions[i, members] = mean[None] + f[None, :, None] * dev
+            dev *= f[:, None]
+            dev += mean
+            positions[i, members, steps] = dev
     return positions

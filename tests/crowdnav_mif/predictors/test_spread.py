@@ -184,3 +184,39 @@ def test_fit_script_step_nll_matches_the_metric():
     per = mod.nll_steps(s, t, w, float(np.sum(w**2)))
     assert per.shape == (12,) and per.max() <= -np.log(metrics.NLL_EPS) + 1e-9
     assert per.mean() == pytest.approx(metrics.nll_fast(s, t, w), abs=1e-9)
+
+
+@pytest.mark.realdata
+def test_tuned_wlstm_spread_on_real_windows(data_dir):
+    """Shipped weights and spread on validation tracks: same belief and group means, wider."""
+    import torch
+
+    from crowdnav_mif.evaluation.pipeline import load_split_tracks
+    from crowdnav_mif.predictors.mif import make_motion_model
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one small batch: extra threads only contend
+    try:
+        _real_windows(data_dir, load_split_tracks, make_motion_model)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _real_windows(data_dir, load_split_tracks, make_motion_model) -> None:
+    tracks = [t for t in load_split_tracks("val", str(data_dir), 12) if t.n >= 62][:3]
+    motion = make_motion_model("wlstm")
+    on, off = (make_predictor("mif-wlstm", motion=motion, spread=s) for s in ("residual", "none"))
+    assert on.config["spread"] == "residual"  # the tuned default
+    nll = {"on": [], "off": []}
+    for tr in tracks:
+        xy, future = tr.xy[:42], tr.xy[42:62]
+        p_on = on.predict_offline([xy], 20, np.random.default_rng(0))
+        p_off = off.predict_offline([xy], 20, np.random.default_rng(0))
+        assert np.array_equal(p_on.belief, p_off.belief)
+        assert np.array_equal(p_on.weights, p_off.weights)
+        means = _group_means(p_on.positions, p_on.weights, p_on.intention)
+        for k, m in _group_means(p_off.positions, p_off.weights, p_off.intention).items():
+            np.testing.assert_allclose(means[k], m, atol=1e-9)
+        for key, p in (("on", p_on), ("off", p_off)):
+            nll[key].append(metrics.nll_fast(p.positions[0, :, :10], future[:10], p.weights[0]))
+    assert np.mean(nll["on"]) < np.mean(nll["off"])

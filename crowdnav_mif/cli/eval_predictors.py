@@ -68,6 +68,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override the algorithm's goal sampling")
     p.add_argument("--anchor-steps", type=int, default=None, metavar="N",
                    help="override the algorithm's CV anchoring [steps] (0 = off)")
+    p.add_argument("--spread", default=None,
+                   choices=("none", "scale", "residual", "distance"),
+                   help="override the algorithm's sample calibration (docs/mif.md, "
+                   "'Calibrated samples')")
+    p.add_argument("--planner-horizons", action="store_true",
+                   help="also score 1, 3 and 4 s, and NLL at 1-5 s (NLL is the costly metric)")
     p.add_argument("--chunks", type=int, default=1, metavar="N",
                    help="resumable: the filtering part in N interleaved chunks of the tracks, "
                    "each saved under OUT/chunks/ when done; a rerun reuses them (default 1)")
@@ -112,9 +118,11 @@ def run(args: argparse.Namespace) -> int:
         threads=args.threads, workers=args.workers, wlstm_weights=args.wlstm_weights,
         mif_options={k: v for k, v in (
             ("algorithm", args.algorithm), ("time_to_go", args.time_to_go),
-            ("goal_sampling", args.goal_sampling), ("anchor_steps", args.anchor_steps))
+            ("goal_sampling", args.goal_sampling), ("anchor_steps", args.anchor_steps),
+            ("spread", args.spread))
             if v is not None},
         chunks=args.chunks, chunk_limit=args.chunk_limit,
+        planner_horizons=args.planner_horizons,
     )
     doc = run_all(cfg, Path(args.out), args.data)
     if args.json:

@@ -15,7 +15,12 @@ from crowdnav_mif.evaluation.goal_given import (
     evaluate_goal_given,
     motion_forecaster,
 )
-from crowdnav_mif.evaluation.windows import FilterRun, WindowSpec, run_filtering_parallel
+from crowdnav_mif.evaluation.windows import (
+    PLANNER_HORIZONS,
+    FilterRun,
+    WindowSpec,
+    run_filtering_parallel,
+)
 from crowdnav_mif.predictors import make_predictor
 from crowdnav_mif.predictors.base import Predictor
 
@@ -43,6 +48,9 @@ class EvalConfig:
         chunks: > 1 = the filtering part in that many interleaved chunks, each saved under
             ``<out>/chunks/`` when done and reused by a rerun (:mod:`.chunks`).
         chunk_limit: use only the first N chunks (a partial result, labelled as such).
+        planner_horizons: also score 1, 3 and 4 s and NLL at 1-5 s
+            (:data:`~crowdnav_mif.evaluation.windows.PLANNER_HORIZONS`; off: the default
+            spec, whose saved chunks stay valid).
     """
 
     split: str = "test"
@@ -63,6 +71,7 @@ class EvalConfig:
     mif_options: dict[str, Any] = field(default_factory=dict)
     chunks: int = 1
     chunk_limit: int | None = None
+    planner_horizons: bool = False
     notes: list[str] = field(default_factory=list)
 
 
@@ -210,6 +219,9 @@ def _run_filter(
     cfg: EvalConfig, tracks: Sequence, preds: dict, doc: dict, out: Path
 ) -> FilterRun:
     spec = WindowSpec(stride=cfg.stride)
+    if cfg.planner_horizons:
+        spec = WindowSpec(stride=cfg.stride, horizons=PLANNER_HORIZONS,
+                          nll_horizons=tuple(f"h{h}" for h in sorted(PLANNER_HORIZONS)))
     t0 = time.perf_counter()
     if cfg.chunks > 1:
         run = _run_chunked(cfg, tracks, preds, spec, doc, out)

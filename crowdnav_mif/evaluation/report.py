@@ -106,17 +106,29 @@ def table_i(run: FilterRun, baselines: Sequence[str], models: Sequence[str]) -> 
 
 
 def long_horizon(run: FilterRun, names: Sequence[str]) -> list[dict[str, Any]]:
-    """Mean AOE/FOE at 2 s, 5 s and to the end of the track (NTI = 1 and 34 for the MIF)."""
+    """Mean AOE/FOE at 2 s, 5 s and to the end of the track (NTI = 1 and 34 for the MIF).
+
+    A run that scored the planner's horizons (1, 3, 4 s) gets their columns too, and NLL
+    columns for the horizons whose NLL was computed; a default run's table is unchanged.
+    """
     rows = []
     a = run.acc
+    spans = [("h20", "2 s"), ("h50", "5 s"), ("end", "to end")]
+    extra = [(f"h{k}", f"{k // 10} s") for k in (10, 30, 40)]
+    planner = any(a.count((n, t, h), "mean_aoe") for n in names for t in ("-", "1", "34")
+                  for h, _ in extra)
+    if planner:
+        spans = [extra[0], spans[0], extra[1], extra[2], *spans[1:]]
     for name in names:
         for nti in ("-", "1", "34"):
             if not a.count((name, nti, "h20"), "mean_aoe"):
                 continue
             row: dict[str, Any] = {"method": name, "NTI": nti if nti != "-" else ""}
-            for hz, label in (("h20", "2 s"), ("h50", "5 s"), ("end", "to end")):
+            for hz, label in spans:
                 row[f"AOE {label}"] = _r(a.mean((name, nti, hz), "mean_aoe"))
                 row[f"FOE {label}"] = _r(a.mean((name, nti, hz), "mean_foe"))
+            for hz, label in spans if planner else ():  # n/a where not computed
+                row[f"NLL {label}"] = _r(a.mean((name, nti, hz), "nll"))
             row["windows 5 s"] = a.count((name, nti, "h50"), "mean_aoe")
             rows.append(row)
     return rows

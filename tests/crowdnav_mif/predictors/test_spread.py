@@ -220,3 +220,20 @@ def _real_windows(data_dir, load_split_tracks, make_motion_model) -> None:
         for key, p in (("on", p_on), ("off", p_off)):
             nll[key].append(metrics.nll_fast(p.positions[0, :, :10], future[:10], p.weights[0]))
     assert np.mean(nll["on"]) < np.mean(nll["off"])
+
+
+def test_long_horizon_table_gets_planner_columns_only_when_scored():
+    from crowdnav_mif.evaluation import report
+
+    a, b = REGION_CENTRES[2], REGION_CENTRES[19]
+    xy = a + (b - a) * np.linspace(0, 1, 80)[:, None]
+    tracks = [Track("t0", "synthetic", 0, xy, int(region_of(xy[-1])))]
+    preds = {"mif": make_predictor("mif-ilm", nti=34)}
+    spec = WindowSpec(horizons=PLANNER_HORIZONS, nll_horizons=("h10", "h20", "h30"))
+    row = report.long_horizon(run_filtering(tracks, preds, spec), ["mif"])[0]
+    assert list(row)[2:8] == ["AOE 1 s", "FOE 1 s", "AOE 2 s", "FOE 2 s", "AOE 3 s", "FOE 3 s"]
+    assert all(isinstance(row[f"NLL {k} s"], float) for k in (1, 2, 3))
+    assert row["NLL 4 s"] == "n/a"
+    plain = report.long_horizon(run_filtering(tracks, preds, WindowSpec()), ["mif"])[0]
+    assert list(plain) == ["method", "NTI", "AOE 2 s", "FOE 2 s", "AOE 5 s", "FOE 5 s",
+                           "AOE to end", "FOE to end", "windows 5 s"]

@@ -283,6 +283,8 @@ class MIFPredictor(Predictor):
             v = c[key]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ValueError(f"{key} must be an integer >= {low}, got {v!r}")
+        if c["spread"] != "none":  # asked for: a missing or bad parameter file fails here
+            SpreadParams.load(c["spread_params"]).per_step(c["spread"], 1)
 
     def cache_key(self) -> dict[str, Any]:
         """Name, config and the motion model's weight digests."""

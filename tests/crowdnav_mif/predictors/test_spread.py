@@ -151,8 +151,7 @@ def test_mif_spread_equals_post_hoc_calibration_and_keys_the_cache(tmp_path):
     np.testing.assert_allclose(p_on.positions, want)
     assert on.cache_key()["spread_params"] == SpreadParams.load(path).digest()
     with pytest.raises(PredictorError, match=r"missing\.json: cannot load"):
-        make_predictor("mif-ilm", spread="scale",
-                       spread_params=str(tmp_path / "missing.json")).cache_key()
+        make_predictor("mif-ilm", spread="scale", spread_params=str(tmp_path / "missing.json"))
 
 
 def test_planner_horizons_are_scored():

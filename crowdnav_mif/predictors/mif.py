@@ -61,6 +61,7 @@ from crowdnav_mif.predictors.base import (
 )
 from crowdnav_mif.predictors.goal_stats import GoalStats, history_scalars
 from crowdnav_mif.predictors.ilm import ILMModel, MotionModel, time_to_go
+from crowdnav_mif.predictors.spread import SPREAD_METHODS, SpreadParams, apply_spread
 
 #: default ``filter_goal_slots`` per motion-model name (others: 10). With the WLSTM, 3 goal
 #: samples per intention in the filter's truncated prediction meet the speed targets, and on
@@ -74,16 +75,18 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 #: uniform in the region, no anchoring): Tables I-III. "tuned" uses the statistics fitted on
 #: the train split (:mod:`.goal_stats`) and blends the first ``anchor_steps`` of each
 #: forecast from constant velocity into the intention-driven one (docs/mif.md, "Tuned
-#: MIF"; chosen on the validation split).
+#: MIF"; chosen on the validation split), then widens each intention group's samples about
+#: its weighted mean by a residual spread fitted on the train split (:mod:`.spread`,
+#: docs/mif.md "Calibrated samples").
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
               "early_forecast": "all", "backward_window": 0, "precision": "fp32",
-              "goal_slots": 10},
+              "goal_slots": 10, "spread": "none"},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
               "early_forecast": "kept", "backward_window": 10, "precision": "bf16",
-              "goal_slots": 3},
+              "goal_slots": 3, "spread": "residual"},
 }
 #: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
 #: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window;
@@ -273,6 +276,11 @@ class MIFPredictor(Predictor):
             # WLSTM recurrences: "fp32" or "bf16" (bfloat16 LSTM states and weights, float32
             # inputs, projection and nominal: docs/mif.md "bfloat16 recurrences")
             "precision": None,
+            # calibration of the forecast samples about each intention group's weighted
+            # mean (:mod:`.spread`, docs/mif.md "Calibrated samples"): "none" | a method of
+            # ``spread.SPREAD_METHODS``, with its parameters fitted on the train split
+            "spread": None,
+            "spread_params": None,  # path of the fitted parameters; None = shipped file
         }
 
     @staticmethod
@@ -286,7 +294,8 @@ class MIFPredictor(Predictor):
                 c[key] = value
         for key, allowed in (("time_to_go", TIME_TO_GO), ("goal_sampling", GOAL_SAMPLING),
                              ("intention_prior", INTENTION_PRIOR), ("anchor", ANCHORS),
-                             ("early_forecast", EARLY_FORECAST), ("precision", PRECISION)):
+                             ("early_forecast", EARLY_FORECAST), ("precision", PRECISION),
+                             ("spread", SPREAD_METHODS)):
             if c[key] not in allowed:
                 raise ValueError(f"{key} must be one of {list(allowed)}, got {c[key]!r}")
         if not float(c["anchor_confidence"]) >= 0:
@@ -295,10 +304,15 @@ class MIFPredictor(Predictor):
             v = c[key]
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ValueError(f"{key} must be an integer >= {low}, got {v!r}")
+        if c["spread"] != "none":  # asked for: a missing or bad parameter file fails here
+            SpreadParams.load(c["spread_params"]).per_step(c["spread"], 1)
 
     def cache_key(self) -> dict[str, Any]:
         """Name, config and the motion model's weight digests."""
         key = super().cache_key()
+        if self.config["spread"] == "none":  # keys of configs without it stay as they were
+            key["config"] = {k: v for k, v in key["config"].items()
+                             if k not in ("spread", "spread_params")}
         key["version"] = VERSION
         mk = getattr(self.motion, "cache_key", None)
         key["motion"] = mk() if callable(mk) else {"name": getattr(self.motion, "name", "?")}
@@ -306,6 +320,8 @@ class MIFPredictor(Predictor):
             key["goal_stats"] = self.goal_stats.digest()
         if self._anchor_model is not None:
             key["anchor_model"] = self._anchor_model.cache_key()
+        if self._spread_params() is not None:
+            key["spread_params"] = self._spread_params().digest()
         return key
 
     @property
@@ -578,6 +594,7 @@ class MIFPredictor(Predictor):
             intention[i] = self._state[pid].intention[s][pad]
             weights[i, : len(s)] = 1.0 / len(s)
             offset += r.n
+        positions = self._spread(positions, weights, intention, histories)
         belief = np.stack([self._state[p].belief for p in ids.tolist()]) if n else uniform_belief(0)
         return Prediction(ids.copy(), positions, weights, intention, belief)
 
@@ -666,6 +683,33 @@ class MIFPredictor(Predictor):
         return ref, share
 
 
+    def _spread(
+        self, positions: np.ndarray, weights: np.ndarray, intention: np.ndarray,
+        histories: list[np.ndarray],
+    ) -> np.ndarray:
+        """Calibrate the samples (:func:`.spread.apply_spread`, config ``spread``), in place.
+
+        Each intention group is widened about its weighted mean by the per-step values
+        fitted on the train split; weights, intentions and group means are unchanged.
+        """
+        method = self.config["spread"]
+        if method == "none":
+            return positions
+        origins = np.stack([h[-1] for h in histories]) if histories else np.zeros((0, 2))
+        return apply_spread(positions, weights, intention, method, self._spread_params(),
+                            origins)
+
+    def _spread_params(self) -> SpreadParams | None:
+        """The fitted spread values (loaded and verified once), None for ``"none"``."""
+        if self.config["spread"] == "none":
+            return None
+        loaded = getattr(self, "_spread_loaded", None)
+        if loaded is None:
+            loaded = self._spread_loaded = SpreadParams.load(self.config["spread_params"])
+            loaded.per_step(self.config["spread"], 1)  # the method has values: fail early
+        return loaded
+
+
 def _summary_of(pred: Prediction, sub: np.ndarray, top_n: int):
     """:meth:`MIFPredictor.predict_summary` of a finished prediction.
 
@@ -688,7 +732,6 @@ def _summary_of(pred: Prediction, sub: np.ndarray, top_n: int):
         prob[i, :k] = gw[top]
         label[i, :k] = np.where(valid, top, -1)
     return traj, prob, label, pred.belief.copy()
-
 
 register_predictor("mif-ilm")(MIFPredictor)
 register_predictor("mif-wlstm")(MIFPredictor)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from crowdnav_mif.envs.forecast_frame import ForecastSpec, forecast_frame, summarise
+
 from crowdnav_mif.forum import REGION_CENTRES
 from crowdnav_mif.predictors import make_predictor
 from crowdnav_mif.predictors.goal_stats import GoalStats, ttg_features

@@ -37,9 +37,11 @@ from crowdnav_mif.predictors import Predictor
 from .crowd import DayReplay
 from .forecast_frame import ForecastFrame, ForecastSpec, concat_frames, forecast_frame
 
-#: pedestrians replayed at once by the batched schedule (part of the cache key: with the MIF
-#: it changes which random draws a pedestrian gets)
-BATCH_PEDS: int = 64
+#: pedestrians replayed at once by the batched schedule (part of the cache key; with
+#: per-pedestrian streams and batch-invariant kernels it no longer changes a track's
+#: forecasts, only the cost: 160 is about 8 % cheaper per point than 64 for the MIF-WLSTM,
+#: docs/mif.md "Fast full-strength MIF-WLSTM")
+BATCH_PEDS: int = 160
 SCHEDULES = ("batched", "stepwise")
 
 Progress = Callable[[int], None]

@@ -1,0 +1,76 @@
+"""Error of the cached top-1 forecast (the per-intention mean the env stores) by MIF config.
+
+docs/mif.md, "Fast full-strength MIF-WLSTM". Builds the env's forecast cache (4 s horizon,
+8 points, top 3, stride 2; ``nti`` 3) of the first ``--tracks`` tracks of a split in memory
+for every config and seed, and scores the most probable trajectory against the recorded
+positions at 1, 2, 3 and 4 s (cached rows with at least 20 observed points and 4 s of
+recording ahead). Validation split by default: model selection never sees test pedestrians.
+
+    CROWDNAV_MIF_DATA=... python scripts/experiments/cache_error_val.py --tracks 150 \
+        --seeds 0,1 --configs '{"default": {}, "10 goal samples": {"goal_slots": 10}}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+from crowdnav_mif.envs.cache_build import build_day_cache
+from crowdnav_mif.envs.crowd import DayReplay
+from crowdnav_mif.envs.forecast_frame import ForecastSpec
+
+from crowdnav_mif.evaluation.pipeline import load_split_tracks
+from crowdnav_mif.predictors import make_predictor
+
+
+def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
+    """Top-1 errors (rows, 8 points) [m] of one config and seed."""
+    spec = ForecastSpec(seed=seed)
+    out = []
+    for d, ts in by_day.items():
+        day = DayReplay(d, ts)
+        a = build_day_cache(day, make_predictor("mif-wlstm", nti=spec.top_n, **cfg), spec)
+        j = np.searchsorted(a["offsets"], np.arange(len(a["ped"])), side="right") - 1
+        step = a["step0"] + spec.stride * j
+        for r, k in enumerate(a["ped"].tolist()):
+            tr = day.tracks[k]
+            i0 = int(step[r] - tr.start_step)
+            idx = i0 + 1 + spec.sub
+            if idx[-1] < tr.n and i0 >= 19:
+                out.append(np.linalg.norm(a["traj"][r, 0] - tr.xy[idx], axis=1))
+    return np.array(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--split", default="val", choices=("val", "train", "test"))
+    ap.add_argument("--tracks", type=int, default=150)
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--configs", required=True, help="JSON: name -> mif-wlstm overrides")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    by_day: dict = {}
+    for t in load_split_tracks(args.split, None, args.tracks):
+        by_day.setdefault(t.day, []).append(t)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: top-1 error of "
+          "the cached forecast [m], mean over seeds; spread = max - min over seeds\n")
+    print("| config | 1 s | 2 s | 3 s | 4 s | cached rows | spread 2 s / 4 s | CPU s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, cfg in json.loads(args.configs).items():
+        means, cpu = [], []
+        for seed in seeds:
+            t0 = time.process_time()
+            e = errors(by_day, cfg, seed)
+            cpu.append(time.process_time() - t0)
+            means.append(e.mean(axis=0))
+        m, sp = np.mean(means, axis=0), np.ptp(means, axis=0)
+        print(f"| {name} | " + " | ".join(f"{x:.3f}" for x in m[[1, 3, 5, 7]])
+              + f" | {len(e)} | {sp[3]:.3f} / {sp[7]:.3f} | {np.mean(cpu):.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -112,7 +112,8 @@ def forecast_frame(predictor: Predictor, ids: np.ndarray, spec: ForecastSpec) ->
     """``summarise(run_predictor(predictor, ids, spec.horizon), spec)``, fast where it can.
 
     A predictor with ``predict_summary(horizon, sub, top_n)`` (the MIF) gives the same summary
-    to float rounding without materialising its (n, M, horizon, 2) samples.
+    to float rounding without materialising its (n, M, horizon, 2) samples; it answers None
+    when it already predicted this step.
     """
     fast = getattr(predictor, "predict_summary", None)
     if fast is None:
@@ -120,11 +121,14 @@ def forecast_frame(predictor: Predictor, ids: np.ndarray, spec: ForecastSpec) ->
     if not np.array_equal(getattr(predictor, "_ids", ids), ids):
         raise PredictorError(f"predictor '{predictor.name}' answered for other pedestrians")
     try:
-        traj, prob, label, belief = fast(spec.horizon, spec.sub, spec.top_n)
+        out = fast(spec.horizon, spec.sub, spec.top_n)
     except PredictorError:
         raise
     except Exception as exc:
         raise PredictorError(f"predictor '{predictor.name}' failed: {exc}") from exc
+    if out is None:  # the predictor already predicted this step: summarise that
+        return summarise(run_predictor(predictor, ids, spec.horizon), spec)
+    traj, prob, label, belief = out
     if not (np.all(np.isfinite(traj)) and np.all(np.isfinite(prob))
             and np.all(np.isfinite(belief))):
         raise PredictorError(f"predictor '{predictor.name}' summary is not finite")

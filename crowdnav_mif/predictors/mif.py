@@ -600,19 +600,19 @@ class MIFPredictor(Predictor):
 
     def predict_summary(
         self, horizon: int, sub: np.ndarray, top_n: int
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """The per-intention summary of :meth:`predict` without the (n, M, horizon, 2) samples.
 
         What ``envs.forecast_frame.summarise(self.predict(horizon), spec)`` computes (group
         weight = the selected particles' share, trajectory = their mean, the ``top_n`` most
         probable intentions best first, ties to the lower index; to float rounding), from
         the distinct rows: the forecast-cache build's path. The same random draws as
-        :meth:`predict`, which it replaces at this step (a cached :meth:`predict` of this
-        step is summarised instead).
+        :meth:`predict`, which it replaces at this step.
 
         Returns:
             traj (n, top_n, len(sub), 2) [m], prob (n, top_n), label (n, top_n) (-1 none)
-            and belief (n, 34).
+            and belief (n, 34); None when :meth:`predict` already ran at this step (its
+            draws are made: summarise that prediction instead).
         """
         horizon = check_horizon(horizon)
         sub = np.asarray(sub, np.int64)
@@ -624,7 +624,7 @@ class MIFPredictor(Predictor):
             return traj, prob, label, uniform_belief(0)
         key = (self._n_updates, horizon, self._ids.tobytes())
         if self._cache is not None and self._cache[0] == key:
-            return _summary_of(self._cache[1], sub, top_n)
+            return None  # predict() already drew this step: summarise that prediction
         ids = self._ids
         fut, rows, sel = self._forecast(ids, [self.history(k) for k in ids.tolist()], horizon)
         if not np.all(np.isfinite(fut)):
@@ -709,29 +709,6 @@ class MIFPredictor(Predictor):
             loaded.per_step(self.config["spread"], 1)  # the method has values: fail early
         return loaded
 
-
-def _summary_of(pred: Prediction, sub: np.ndarray, top_n: int):
-    """:meth:`MIFPredictor.predict_summary` of a finished prediction.
-
-    Every sample is labelled: weight per intention, weighted mean trajectory, the top
-    ``top_n`` in stable order.
-    """
-    n, k = len(pred.ids), min(top_n, N_INTENTIONS)
-    traj = np.zeros((n, top_n, len(sub), 2))
-    prob = np.zeros((n, top_n))
-    label = np.full((n, top_n), -1, np.int64)
-    for i in range(n):
-        w, lab = pred.weights[i], pred.intention[i]
-        gw = np.bincount(lab, weights=w, minlength=N_INTENTIONS)
-        gpos = np.zeros((N_INTENTIONS, len(sub), 2))
-        np.add.at(gpos, lab, w[:, None, None] * pred.positions[i][:, sub])
-        top = np.argsort(-gw, kind="stable")[:k]
-        valid = gw[top] > 0
-        traj[i, :k] = np.where(valid[:, None, None],
-                               gpos[top] / np.maximum(gw[top], 1e-12)[:, None, None], 0.0)
-        prob[i, :k] = gw[top]
-        label[i, :k] = np.where(valid, top, -1)
-    return traj, prob, label, pred.belief.copy()
 
 register_predictor("mif-ilm")(MIFPredictor)
 register_predictor("mif-wlstm")(MIFPredictor)

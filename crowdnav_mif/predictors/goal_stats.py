@@ -24,6 +24,7 @@ payload, checked on load. ``crowdnav-mif fit-goal-stats`` refits them.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import hashlib
 import json
 import math
@@ -195,6 +196,11 @@ class EndPointSampler:
         centres = (np.stack([c % g, c // g], axis=1) + 0.5) * (REGION_SIZE / g)
         return REGION_CORNERS + self.probs @ centres
 
+    @functools.cached_property
+    def cdf(self) -> np.ndarray:
+        """Cumulative cell probabilities per region, shape (34, grid * grid)."""
+        return np.cumsum(self.probs, axis=1)
+
     def sample(self, regions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """One goal point [m] per entry of ``regions`` (n,), shape (n, 2)."""
         regions = np.asarray(regions, np.int64).reshape(-1)
@@ -208,9 +214,7 @@ class EndPointSampler:
         """
         regions = np.asarray(regions, np.int64).reshape(-1)
         g = self.grid
-        if not hasattr(self, "_cdf"):
-            object.__setattr__(self, "_cdf", np.cumsum(self.probs, axis=1))
-        cdf = self._cdf[regions]
+        cdf = self.cdf[regions]
         cell = np.minimum((cdf < u[:, :1] * cdf[:, -1:]).sum(axis=1), g * g - 1)
         ij = np.stack([cell % g, cell // g], axis=1) + u[:, 1:]
         return REGION_CORNERS[regions] + ij * (REGION_SIZE / g)

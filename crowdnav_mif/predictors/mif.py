@@ -83,7 +83,7 @@ ALGORITHMS: dict[str, dict[str, Any]] = {
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
               "early_forecast": "all", "backward_window": 0, "precision": "fp32",
               "goal_slots": 10, "spread": "none"},
-    "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 50,
+    "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 80,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
               "early_forecast": "kept", "backward_window": 10, "precision": "bf16",
               "goal_slots": 3, "spread": "residual"},

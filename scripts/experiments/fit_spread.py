@@ -19,6 +19,7 @@ with ``spread`` on (tested).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import subprocess
 import sys
@@ -64,13 +65,15 @@ class RecordingMIF(MIFPredictor):
 
 
 def collect(split: str, n_tracks: int, cache: Path, motion) -> list[dict]:
-    """Windows of ``split`` (recorded once, then read from ``cache``)."""
-    path = cache / f"{split}{n_tracks}.npz"
+    """Windows of ``split`` (recorded once per predictor config, then read from ``cache``)."""
+    # all particles forecast, scored on the top-1 subset (as the evaluation's tables)
+    pred = RecordingMIF(motion=motion, motion_model="wlstm", algorithm="tuned",
+                        spread="none", nti=34)
+    key = hashlib.sha256(json.dumps(pred.cache_key(), sort_keys=True, default=str)
+                         .encode()).hexdigest()[:12]  # a changed default records anew
+    path = cache / f"{split}{n_tracks}-{key}.npz"
     if not path.exists():
         tracks = load_split_tracks(split, None, n_tracks)
-        # all particles forecast, scored on the top-1 subset (as the evaluation's tables)
-        pred = RecordingMIF(motion=motion, motion_model="wlstm", algorithm="tuned",
-                            spread="none", nti=34)
         spec = WindowSpec(horizons=(20,), end=False, ntis=(1,), nll_horizons=())
         run_filtering(tracks, {"mif": pred}, spec, seed=0,
                       progress=lambda k: print(".", end="", file=sys.stderr, flush=True))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import os
 import time
@@ -233,19 +234,41 @@ def cell_predictor(cell: Mapping[str, Any]) -> str:
 
 
 def cell_key(cell: Mapping[str, Any]) -> str:
-    """A cell's cache key: the cell, its model file's digest and a plug-in's identity.
+    """A cell's cache key: the cell, its model file's digest and its predictor's identity.
 
     The identity of a plug-in predictor (distribution version and source digest) makes an
-    edited plug-in miss the cache instead of reusing a stale cell.
+    edited plug-in miss the cache instead of reusing a stale cell; a built-in predictor's
+    resolved forecast-cache key (its config with every default filled in, its version and
+    its weights' digests, :func:`builtin_predictor_key`) does the same for a changed
+    default or retrained weights. The env's own sources (``none``, ``oracle``) have none.
     """
     from crowdnav_mif.io import file_digest, stable_hash
-    from crowdnav_mif.predictors.base import name_identity
+    from crowdnav_mif.predictors.base import name_identity, predictor_entry
 
     digest = file_digest(cell["model"]) if cell.get("model") else None
-    ident = name_identity(cell_predictor(cell))
-    if ident is None:  # built-in predictors: the keys of every earlier run
+    name = cell_predictor(cell)
+    ident = name_identity(name)
+    if ident is None and predictor_entry(name).origin == "builtin":
+        obs = cell.get("env", {}).get("observation", {})
+        ident = builtin_predictor_key(name, json.dumps(obs.get("predictor_config") or {},
+                                                       sort_keys=True))
+    if ident is None:
         return stable_hash(dict(cell), digest)[:24]
     return stable_hash(dict(cell), digest, ident)[:24]
+
+
+@functools.lru_cache(maxsize=64)
+def builtin_predictor_key(name: str, config_json: str) -> str:
+    """The forecast-cache key digest of a built-in predictor at a config (JSON of overrides).
+
+    The model trained for a cell's policy may carry its own predictor config; this resolves
+    the one the env would build (``make_predictor(name, **config)``).
+    """
+    from crowdnav_mif.io import stable_hash
+    from crowdnav_mif.predictors import make_predictor
+    from crowdnav_mif.predictors.base import predictor_cache_key
+
+    return stable_hash(predictor_cache_key(make_predictor(name, **json.loads(config_json))))
 
 
 def portable_cell(cell: Mapping[str, Any]) -> dict[str, Any]:

@@ -26,13 +26,37 @@ def test_the_density_default_is_read_from_the_env_schema():
     assert density_of({"env": {"density": 6}}) == 6
 
 
-def test_planner_cells_keep_their_keys():
-    # keys computed with the planner's signature defaults before the schema: the benchmark's
-    # stored cells are found again
-    assert cell_key(planner_cell("cv", 3, 5)) == "b6b9a70b4ae337cf194c817c"
-    assert cell_key(planner_cell("mif-wlstm", 1, 50, seed_start=100)) == \
-        "1bc1dd35ff9ec5abb41eacf6"
+def test_planner_cells_keep_their_keys_for_the_env_sources():
+    # "none" and "oracle" have no predictor behind them: the key is the cell alone, as
+    # computed with the planner's signature defaults before the schema (stored cells found)
+    from crowdnav_mif.io import stable_hash
+
+    for name in ("none", "oracle"):
+        cell = planner_cell(name, 3, 5)
+        assert cell_key(cell) == stable_hash(dict(cell), None)[:24]
     assert MPCPlanner.default_config() == defaults(PlannerConfig)
+
+
+def test_a_changed_predictor_default_misses_the_cell_cache(monkeypatch):
+    # built-in predictors key on their resolved forecast-cache key: a new default (here the
+    # tuned MIF's anchor) must not reuse cells computed with the old one
+    from crowdnav_mif.agents import benchmark
+    from crowdnav_mif.predictors import mif
+
+    cell = planner_cell("mif-wlstm", 1, 50, seed_start=100)
+    before = cell_key(cell)
+    assert cell_key(planner_cell("mif-wlstm", 1, 50, seed_start=100)) == before
+    tuned = {**mif.ALGORITHMS["tuned"], "anchor_steps": mif.ALGORITHMS["tuned"]["anchor_steps"] + 1}
+    monkeypatch.setitem(mif.ALGORITHMS, "tuned", tuned)
+    benchmark.builtin_predictor_key.cache_clear()
+    try:
+        assert cell_key(cell) != before
+    finally:
+        benchmark.builtin_predictor_key.cache_clear()
+    # an explicit predictor config is part of the cell and of the resolved key alike
+    one = planner_cell("cv", 3, 5)
+    other = planner_cell("cv", 3, 5, env={"observation": {"predictor_config": {"window": 4}}})
+    assert cell_key(one) != cell_key(other)
 
 
 @pytest.mark.parametrize(("kwargs", "msg"), [

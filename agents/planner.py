@@ -24,7 +24,8 @@ Cost of candidate velocity v (all terms dimensionless, lower is better)::
 where hit_kn says trajectory n of pedestrian k comes within ``margin`` of the robot's
 surface (centre distance < r_robot + r_ped + margin) at some plan time before the robot
 reaches the goal, t_kn is the first such time, p_kn the trajectory's probability (the
-probabilities of one pedestrian renormalised to sum to 1), x_v(t) the robot's position
+probabilities of one pedestrian renormalised to sum to 1; ``mode_weights`` "uniform" weighs
+its stored trajectories alike, "top1" keeps the most probable alone), x_v(t) the robot's position
 (clipped onto the floor, as the env does) and g the goal. The first term is the expected
 number of pedestrians hit, discounted by how soon; the second keeps a ``comfort`` distance
 where no contact is predicted (and tells directions apart when one already is); the third
@@ -60,7 +61,8 @@ class MPCPlanner:
         **config: :class:`agents.schema.PlannerConfig` keys (defaults, units and ranges
             there): ``horizon_s``, ``plan_dt``, ``n_headings``, ``speeds``, ``margin``,
             ``tau``, ``comfort``, ``w_collision``, ``w_proximity``, ``w_progress``,
-            ``w_smooth``. An unknown key or a bad value raises ConfigError naming it.
+            ``w_smooth``, ``mode_weights``. An unknown key or a bad value raises ConfigError
+            naming it.
     """
 
     name = "mpc"
@@ -71,6 +73,7 @@ class MPCPlanner:
         self.n_headings, self.speeds = c["n_headings"], np.asarray(c["speeds"], float)
         self.margin, self.tau, self.comfort = c["margin"], c["tau"], c["comfort"]
         self.w = (c["w_collision"], c["w_proximity"], c["w_progress"], c["w_smooth"])
+        self.mode_weights = c["mode_weights"]
         self.prev = np.zeros(2)
 
     @classmethod
@@ -78,9 +81,15 @@ class MPCPlanner:
         """The defaults (:class:`agents.schema.PlannerConfig`), as JSON-able values.
 
         A benchmark cell stores them resolved, so a changed default gives a new cell key
-        instead of reusing stale results.
+        instead of reusing stale results. Keys added later
+        (``PlannerConfig.KEYLESS_AT_DEFAULT``) are left out while at their default, so the
+        cells stored before them keep their keys.
         """
-        return defaults(PlannerConfig)
+        out = defaults(PlannerConfig)
+        for k in PlannerConfig.KEYLESS_AT_DEFAULT:
+            if out[k] == PlannerConfig.model_fields[k].default:
+                del out[k]
+        return out
 
     # --- policy protocol ----------------------------------------------------------------
 
@@ -162,6 +171,12 @@ class MPCPlanner:
         traj[lone, 0] = now[lone, None]
         knots = np.concatenate([np.broadcast_to(now[:, None, None], traj[:, :, :1].shape),
                                 traj], axis=2)  # (m, N, H + 1, 2)
+        if self.mode_weights == "top1":  # the most probable trajectory, alone
+            prob = np.where(np.arange(n)[None] == np.argmax(prob, 1)[:, None], 1.0, 0.0)
+            total = np.ones_like(total)
+        elif self.mode_weights == "uniform":  # every stored trajectory alike
+            prob = (prob > 0).astype(float)
+            total = prob.sum(1, keepdims=True)
         keep = prob > 0
         pos = np.einsum("jh,mhd->mjd", self.interp, knots[keep])
         return pos, (prob / total)[keep]

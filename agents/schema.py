@@ -10,7 +10,7 @@ against it in the parent by :func:`agents.config.validate_env_configs`); ``bc``,
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BeforeValidator
 
@@ -53,6 +53,15 @@ class PlannerConfig(Section):
     w_progress: Real = key(1.0, "weight of the progress to the goal", note="a weight",
                            ge=0.0, le=1e6)
     w_smooth: Real = key(0.05, "weight of velocity changes", note="a weight", ge=0.0, le=1e6)
+    mode_weights: Literal["probability", "uniform", "top1"] = key(
+        "probability", "how a pedestrian's forecast trajectories are weighed: by their "
+        'probabilities (renormalised), "uniform" (each stored trajectory alike) or "top1" '
+        "(the most probable one only)")
+
+    #: keys added after the benchmark's stored cells: left out of
+    #: :meth:`agents.planner.MPCPlanner.default_config` at their default, so those cells
+    #: keep their keys
+    KEYLESS_AT_DEFAULT: ClassVar[tuple[str, ...]] = ("mode_weights",)
 
 
 class FeaturesConfig(Section):

@@ -34,13 +34,14 @@ def test_planner_cells_keep_their_keys_for_the_env_sources():
     for name in ("none", "oracle"):
         cell = planner_cell(name, 3, 5)
         assert cell_key(cell) == stable_hash(dict(cell), None)[:24]
-    assert MPCPlanner.default_config() == defaults(PlannerConfig)
+    assert {**MPCPlanner.default_config(), "mode_weights": "probability"} == defaults(PlannerConfig)
 
 
 def test_a_changed_predictor_default_misses_the_cell_cache(monkeypatch):
     # built-in predictors key on their resolved forecast-cache key: a new default (here the
     # tuned MIF's anchor) must not reuse cells computed with the old one
     from crowdnav_mif.agents import benchmark
+
     from crowdnav_mif.predictors import mif
 
     cell = planner_cell("mif-wlstm", 1, 50, seed_start=100)

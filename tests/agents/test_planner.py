@@ -72,6 +72,35 @@ def test_costs_prefer_dodging_and_progress():
     assert half[0] - free[0] == pytest.approx((c[0] - free[0]) / 2)
 
 
+@pytest.mark.parametrize(("mode", "expected"), [
+    ("probability", [0.6, 0.3, 0.1, 1.0]), ("uniform", [1 / 3, 1 / 3, 1 / 3, 1.0]),
+    ("top1", [1.0, 1.0]),
+])
+def test_mode_weights_weigh_a_pedestrian_s_trajectories(mode, expected):
+    # two pedestrians: three forecast trajectories (0.6 / 0.3 / 0.1) and one (a lone mode)
+    p = MPCPlanner(mode_weights=mode)
+    p.setup(2, (2, 3, 8, 2), (np.arange(8) + 1) * 0.5, 1.2, 0.3, 0.6,
+            (-100.0, -100.0, 100.0, 100.0), 0.3)
+    traj = np.zeros((2, 3, 8, 2), np.float32)
+    traj[0, :, :, 0] = np.arange(1, 9) * np.array([1.0, 2.0, 3.0])[:, None]
+    traj[1, 0] = 5.0
+    prob = np.array([[0.6, 0.3, 0.1], [1.0, 0.0, 0.0]], np.float32)
+    obs = {"pedestrians": np.zeros(8, np.float32), "pedestrians_mask": np.ones(2, np.float32),
+           "forecast": traj.ravel(), "forecast_prob": prob.ravel()}
+    pos, w = p.futures(obs)
+    assert w.tolist() == pytest.approx(expected)
+    assert len(pos) == len(expected)
+    if mode == "top1":  # the 0.6 trajectory of the first pedestrian, then the lone one
+        assert pos[0, -1, 0] == pytest.approx(8.0) and pos[1, -1, 0] == pytest.approx(5.0)
+
+
+def test_mode_weights_at_default_keep_the_stored_cell_keys():
+    assert "mode_weights" not in MPCPlanner.default_config()
+    assert MPCPlanner().mode_weights == "probability"
+    cell = planner_cell("cv", 3, 5, mode_weights="top1")
+    assert cell["policy_kwargs"]["mode_weights"] == "top1"
+
+
 @pytest.mark.realdata
 def test_planner_cells_on_the_forum(data_dir, tmp_path, monkeypatch):
     env = {"data": str(data_dir), "days": ["24Aug"], "observation": {"forecast_mode": "online"}}

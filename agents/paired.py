@@ -45,10 +45,19 @@ def write_table(path: str | Path, rows: Sequence[Mapping[str, Any]]) -> Path:
 
     :func:`crowdnav_mif.io.write_csv`: columns are every key in order of first appearance;
     the gzip header carries no file name or time, so the same rows give the same bytes.
+    Floats are written to 6 significant digits (0.1 mm on the floor's coordinates): the
+    per-episode tables are the largest tracked results, and full float64 digits doubled them.
     """
     from crowdnav_mif.io import write_csv
 
-    return Path(write_csv(path, rows))
+    return Path(write_csv(path, [{k: _short(v) for k, v in r.items()} for r in rows]))
+
+
+def _short(v: Any) -> Any:
+    """A float at 6 significant digits (as written); other values unchanged."""
+    if isinstance(v, float) and math.isfinite(v):
+        return float(f"{v:.6g}")
+    return v
 
 
 def episodes_path(folder: str | Path, name: str = "episodes") -> Path:

@@ -62,6 +62,29 @@ def cell_id(res: Mapping[str, Any]) -> dict[str, Any]:
             "model": c["model"] or "", **res.get("data", {})}
 
 
+def whole_cells(results: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One summary row per cell, the episode chunks of a split cell merged (``cells.csv``).
+
+    A chunked grid (``--chunk``) runs a cell as consecutive cells of a few episodes; they are
+    an execution detail, so the cell table pools them again (their episodes, summed wall
+    time), in first-seen order. Unchunked cells are their own rows.
+    """
+    from crowdnav_mif.agents.stats import summarize, summary_row
+
+    groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for res in results:
+        groups.setdefault(tuple(sorted(cell_id(res).items(), key=lambda kv: kv[0])),
+                          []).append(res)
+    rows = []
+    for members in groups.values():
+        recs = [rec for m in members for rec in m["records"]]
+        summary = (members[0]["summary"] if len(members) == 1
+                   else summary_row(summarize(recs)))
+        rows.append({**cell_id(members[0]), **summary,
+                     "wall_s": sum(float(m["wall_s"]) for m in members)})
+    return rows
+
+
 def why_events(results: Sequence[Mapping[str, Any]]) -> tuple[list[dict[str, Any]], int]:
     """Every cell's why events with its id columns, and how many cells had none recorded."""
     events, missing = [], 0
@@ -146,11 +169,12 @@ def write_outputs(results: Sequence[Mapping[str, Any]], out_dir: str | Path,
         {**r, "train_seeds": " ".join(map(str, r["train_seeds"])),
          "train_densities": " ".join(map(str, r["train_densities"])),
          "success_by_seed": " ".join(map(str, r["success_by_seed"]))} for r in pooled])
-    write_csv(paths["cells_csv"], [{**cell_id(res), **res["summary"],
-                                     "wall_s": res["wall_s"]} for res in results])
+    cells = whole_cells(results)
+    write_csv(paths["cells_csv"], cells)
     write_table(paths["episodes_csv"], episodes)
     write_table(paths["why_csv"], events)
-    doc = {"pooled": pooled, "cells": [{**cell_id(r), **r["summary"]} for r in results],
+    doc = {"pooled": pooled,
+           "cells": [{k: v for k, v in c.items() if k != "wall_s"} for c in cells],
            "same_episodes": same, "reference": reference, "paired": paired,
            "why": why_table(events, n_eps)}
     with atomic_write(paths["json"], "w") as fh:

@@ -7,12 +7,15 @@ episodes must come out equal in every field (the collision-attribution inputs
 too). ``ppo_residual_cv`` is the 1M-step pilot's,
 whose published rows predate later env changes: there the pickle-free load must give the
 same records as SB3's own (pickling) load. The two MIF-WLSTM policies need the MIF-WLSTM
-forecast cache of the test split (minutes per day to build): marked slow.
+forecast cache of the test split (minutes per day to build): marked slow. The published
+table keeps full float64 digits; a value written at the 6 significant digits of later tables
+must equal the reproduced value rounded the same way.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -37,7 +40,16 @@ def _published(run: str) -> list[dict[str, str]]:
     return sorted((r for r in rows if int(r["seed"]) < N), key=lambda r: int(r["seed"]))
 
 
-def _equal(value, text: str, key: str = "") -> bool:
+def _full_precision(rows: list[dict[str, str]]) -> bool:
+    """Whether the published rows keep float64 digits (else they were written at 6)."""
+    digits = [len(re.sub(r"[^0-9]", "", t.split("e")[0]).lstrip("0"))
+              for r in rows for t in r.values() if re.fullmatch(r"-?\d+\.\d+(e-?\d+)?", t)]
+    return any(d > 6 for d in digits)
+
+
+def _equal(value, text: str, key: str = "", full: bool = True) -> bool:
+    if not full and isinstance(value, float) and math.isfinite(value) and text not in ("", "nan"):
+        return float(text) == float(f"{value:.6g}")  # agents.paired.write_table's precision
     if key.startswith("contact_") and isinstance(value, float) and not math.isnan(value):
         # the attribution's inputs: one published value differs in its last bit, with
         # SB3's own loader as well (env arithmetic since then), outcome fields do not
@@ -54,12 +66,13 @@ def _equal(value, text: str, key: str = "") -> bool:
 def _check(name: str) -> None:
     rows = _published(SOURCE[name])
     assert len(rows) == N
+    full = _full_precision(rows)
     recs, _ = evaluate_model(ROOT / "agents" / "policies" / f"{name}-d3.zip", n_episodes=N)
     for rec, row in zip(recs, rows, strict=True):
         got = rec.as_row()
         keys = [k for k in got if k in row and k != "data_dir"]  # the data path is local
         assert len(keys) >= 25
-        diff = {k: (got[k], row[k]) for k in keys if not _equal(got[k], row[k], k)}
+        diff = {k: (got[k], row[k]) for k in keys if not _equal(got[k], row[k], k, full)}
         assert diff == {}, f"{name} seed {row['seed']}: {diff}"
 
 

@@ -26,22 +26,37 @@ from crowdnav_mif.evaluation.pipeline import load_split_tracks
 from crowdnav_mif.predictors import make_predictor
 
 
-def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
-    """Top-1 errors (rows, 8 points) [m] of one config and seed."""
-    spec = ForecastSpec(seed=seed)
-    out = []
+def tracks_by_day(split: str, n_tracks: int) -> dict:
+    """The first ``n_tracks`` tracks of a split, by day."""
+    by_day: dict = {}
+    for t in load_split_tracks(split, None, n_tracks):
+        by_day.setdefault(t.day, []).append(t)
+    return by_day
+
+
+def cached_rows(by_day: dict, name: str, cfg: dict, spec: ForecastSpec):
+    """Each cached row with 20 observed points and 4 s recorded ahead: (cache, row, track, i0).
+
+    ``i0`` is the row's index in the track (its forecast starts after ``tr.xy[i0]``).
+    """
     for d, ts in by_day.items():
         day = DayReplay(d, ts)
-        a = build_day_cache(day, make_predictor("mif-wlstm", nti=spec.top_n, **cfg), spec)
+        kw = {"nti": spec.top_n} if name.startswith("mif") else {}
+        a = build_day_cache(day, make_predictor(name, **kw, **cfg), spec)
         j = np.searchsorted(a["offsets"], np.arange(len(a["ped"])), side="right") - 1
         step = a["step0"] + spec.stride * j
         for r, k in enumerate(a["ped"].tolist()):
             tr = day.tracks[k]
             i0 = int(step[r] - tr.start_step)
-            idx = i0 + 1 + spec.sub
-            if idx[-1] < tr.n and i0 >= 19:
-                out.append(np.linalg.norm(a["traj"][r, 0] - tr.xy[idx], axis=1))
-    return np.array(out)
+            if i0 >= 19 and i0 + 1 + spec.sub[-1] < tr.n:
+                yield a, r, tr, i0
+
+
+def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
+    """Top-1 errors (rows, 8 points) [m] of one config and seed."""
+    spec = ForecastSpec(seed=seed)
+    return np.array([np.linalg.norm(a["traj"][r, 0] - tr.xy[i0 + 1 + spec.sub], axis=1)
+                     for a, r, tr, i0 in cached_rows(by_day, "mif-wlstm", cfg, spec)])
 
 
 def main() -> None:
@@ -52,9 +67,7 @@ def main() -> None:
     ap.add_argument("--configs", required=True, help="JSON: name -> mif-wlstm overrides")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    by_day: dict = {}
-    for t in load_split_tracks(args.split, None, args.tracks):
-        by_day.setdefault(t.day, []).append(t)
+    by_day = tracks_by_day(args.split, args.tracks)
     seeds = [int(s) for s in args.seeds.split(",")]
     print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: top-1 error of "
           "the cached forecast [m], mean over seeds; spread = max - min over seeds\n")

@@ -28,12 +28,8 @@ import time
 
 import numpy as np
 import torch
-from crowdnav_mif.envs.cache_build import build_day_cache
-from crowdnav_mif.envs.crowd import DayReplay
+from cache_error_val import cached_rows, tracks_by_day  # this folder (run as a script)
 from crowdnav_mif.envs.forecast_frame import ForecastSpec
-
-from crowdnav_mif.evaluation.pipeline import load_split_tracks
-from crowdnav_mif.predictors import make_predictor
 
 CLASSES = ("turning", "speed change", "straight")
 
@@ -55,27 +51,16 @@ def behaviour(fut: np.ndarray, now: np.ndarray, per_s: int) -> str:
 def errors(by_day: dict, name: str, cfg: dict, seed: int) -> dict[str, np.ndarray]:
     """Per class: (rows, 3 kinds, 8 points) errors [m] of one predictor config and seed."""
     spec = ForecastSpec(seed=seed)
+    per_s = (int(spec.sub[-1]) + 1) // 4  # points per second (the horizon is 4 s)
     out: dict[str, list] = {c: [] for c in CLASSES}
-    for d, ts in by_day.items():
-        day = DayReplay(d, ts)
-        kw = {"nti": spec.top_n} if name.startswith("mif") else {}
-        a = build_day_cache(day, make_predictor(name, **kw, **cfg), spec)
-        j = np.searchsorted(a["offsets"], np.arange(len(a["ped"])), side="right") - 1
-        step = a["step0"] + spec.stride * j
-        per_s = int(round(len(spec.sub) and (spec.sub[-1] + 1) / 4))
-        for r, k in enumerate(a["ped"].tolist()):
-            tr = day.tracks[k]
-            i0 = int(step[r] - tr.start_step)
-            if i0 < 19 or i0 + 4 * per_s >= tr.n:
-                continue
-            truth = tr.xy[i0 + 1 + spec.sub]
-            dist = np.linalg.norm(a["traj"][r] - truth[None], axis=-1)  # (top, 8)
-            p = a["prob"][r]
-            valid = p > 0
-            best = dist[valid].min(axis=0) if valid.any() else dist[0]
-            w = (p[valid, None] * dist[valid]).sum(0) / p[valid].sum() if valid.any() else dist[0]
-            c = behaviour(tr.xy[i0 + 1: i0 + 1 + 4 * per_s], tr.xy[i0], per_s)
-            out[c].append(np.stack([dist[0], best, w]))
+    for a, r, tr, i0 in cached_rows(by_day, name, cfg, spec):
+        dist = np.linalg.norm(a["traj"][r] - tr.xy[i0 + 1 + spec.sub][None], axis=-1)
+        p = a["prob"][r]
+        valid = p > 0
+        best = dist[valid].min(axis=0) if valid.any() else dist[0]
+        w = (p[valid, None] * dist[valid]).sum(0) / p[valid].sum() if valid.any() else dist[0]
+        c = behaviour(tr.xy[i0 + 1: i0 + 1 + 4 * per_s], tr.xy[i0], per_s)
+        out[c].append(np.stack([dist[0], best, w]))
     return {c: np.array(v).reshape(-1, 3, len(spec.sub)) for c, v in out.items()}
 
 
@@ -89,9 +74,7 @@ def main() -> None:
     ap.add_argument("--json", help="also write the figures here")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    by_day: dict = {}
-    for t in load_split_tracks(args.split, None, args.tracks):
-        by_day.setdefault(t.day, []).append(t)
+    by_day = tracks_by_day(args.split, args.tracks)
     seeds = [int(s) for s in args.seeds.split(",")]
     print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: error of the "
           "cached forecast at 1 / 2 / 4 s [m], mean over rows and seeds\n")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -59,16 +60,23 @@ def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
                      for a, r, tr, i0 in cached_rows(by_day, "mif-wlstm", cfg, spec)])
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def parse_run(doc: str, tracks: int, seeds: str, configs_help: str,
+              extra: Callable[[argparse.ArgumentParser], None] | None = None):
+    """The flags these scripts share: (args, tracks by day, seeds); torch on 1 thread."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0])
     ap.add_argument("--split", default="val", choices=("val", "train", "test"))
-    ap.add_argument("--tracks", type=int, default=150)
-    ap.add_argument("--seeds", default="0,1")
-    ap.add_argument("--configs", required=True, help="JSON: name -> mif-wlstm overrides")
+    ap.add_argument("--tracks", type=int, default=tracks)
+    ap.add_argument("--seeds", default=seeds)
+    ap.add_argument("--configs", required=True, help=configs_help)
+    if extra is not None:
+        extra(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    by_day = tracks_by_day(args.split, args.tracks)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    return args, tracks_by_day(args.split, args.tracks), [int(x) for x in args.seeds.split(",")]
+
+
+def main() -> None:
+    args, by_day, seeds = parse_run(__doc__, 150, "0,1", "JSON: name -> mif-wlstm overrides")
     print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: top-1 error of "
           "the cached forecast [m], mean over seeds; spread = max - min over seeds\n")
     print("| config | 1 s | 2 s | 3 s | 4 s | cached rows | spread 2 s / 4 s | CPU s |")

@@ -22,13 +22,11 @@ selection never sees test pedestrians.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
 import numpy as np
-import torch
-from cache_error_val import cached_rows, tracks_by_day  # this folder (run as a script)
+from cache_error_val import cached_rows, parse_run  # this folder (run as a script)
 from crowdnav_mif.envs.forecast_frame import ForecastSpec
 
 CLASSES = ("turning", "speed change", "straight")
@@ -65,17 +63,10 @@ def errors(by_day: dict, name: str, cfg: dict, seed: int) -> dict[str, np.ndarra
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--split", default="val", choices=("val", "train", "test"))
-    ap.add_argument("--tracks", type=int, default=300)
-    ap.add_argument("--seeds", default="0")
-    ap.add_argument("--configs", required=True,
-                    help='JSON: row name -> [predictor, overrides], e.g. {"lstm": ["lstm", {}]}')
-    ap.add_argument("--json", help="also write the figures here")
-    args = ap.parse_args()
-    torch.set_num_threads(1)
-    by_day = tracks_by_day(args.split, args.tracks)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    args, by_day, seeds = parse_run(
+        __doc__, 300, "0",
+        'JSON: row name -> [predictor, overrides], e.g. {"lstm": ["lstm", {}]}',
+        lambda ap: ap.add_argument("--json", help="also write the figures here"))
     print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: error of the "
           "cached forecast at 1 / 2 / 4 s [m], mean over rows and seeds\n")
     print("| row | class | rows | top-1 | best-of-3 | weighted | CPU s |")

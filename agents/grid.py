@@ -44,6 +44,10 @@ SETUP_CONFIG: dict[str, str] = {
     "residual-cv": "ppo_residual_cv", "residual-mif-wlstm": "ppo_residual_mif_wlstm",
     # the residual setup's forecast ablation: the planner with no forecast / the true futures
     "residual-none": "ppo_residual_none", "residual-oracle": "ppo_residual_oracle",
+    # PPO warm-started by cloning the planner that reads the same forecast, with the
+    # planner's costs of its candidate velocities in the observation (agents.bc)
+    "bc-none": "ppo_bc_costs_none", "bc-cv": "ppo_bc_costs_cv",
+    "bc-mif-wlstm": "ppo_bc_costs_mif_wlstm", "bc-oracle": "ppo_bc_costs_oracle",
 }
 
 

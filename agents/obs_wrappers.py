@@ -273,10 +273,9 @@ class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
         gym.utils.RecordConstructorArgs.__init__(self, n_headings=n_headings, speeds=speeds)
         super().__init__(env)
-        only = {"w_progress": 0.0, "w_smooth": 0.0, "n_headings": n_headings,
-                "speeds": tuple(speeds)}
-        self.risk = MPCPlanner(w_collision=1.0, w_proximity=0.0, **only)
-        self.proximity = MPCPlanner(w_collision=0.0, w_proximity=1.0, **only)
+        # one planner, both forecast terms from one evaluation of the distances
+        self.risk = MPCPlanner(w_collision=1.0, w_proximity=1.0, w_progress=0.0, w_smooth=0.0,
+                               n_headings=n_headings, speeds=tuple(speeds))
         self.c = 1 + int(n_headings) * len(speeds)
         sp = dict(env.observation_space.spaces)
         sp["planner_costs"] = spaces.Box(0.0, 1.0, (2 * self.c,), np.float32)
@@ -286,17 +285,16 @@ class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
         goal = np.asarray(obs["robot"][:2], float)
         pos = np.asarray(self.env.unwrapped.scene().robot_pos, float)
         cands = self.risk.candidates(goal)[: self.c]  # without the "previous velocity" one
-        futures = self.risk.futures(obs)
-        out = [self.risk.costs(cands, goal, pos, *futures),
-               self.proximity.costs(cands, goal, pos, *futures)]
-        costs = np.clip(np.concatenate(out), 0.0, 2.0) / 2.0
+        _, risk, prox = self.risk.cost_terms(cands, goal, pos, *self.risk.futures(obs))
+        if risk is None:  # nobody within reach: no risk, no proximity cost
+            return dict(obs, planner_costs=np.zeros(2 * self.c, np.float32))
+        costs = np.clip(np.concatenate([risk, prox]), 0.0, 2.0) / 2.0
         return dict(obs, planner_costs=costs.astype(np.float32))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset; the planners read the forecast layout."""
         obs, info = self.env.reset(seed=seed, options=options)
         self.risk.reset(self.env)
-        self.proximity.reset(self.env)
         return self._costs(obs), info
 
     def step(self, action: Any):

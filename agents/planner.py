@@ -215,7 +215,24 @@ class MPCPlanner:
             peds: pedestrian trajectories (M, J, 2) relative to the robot [m].
             weights: their probabilities (M,).
         """
-        w_col, w_prox, w_prog, w_smooth = self.w
+        w_col, w_prox = self.w[:2]
+        cost, risk, prox = self.cost_terms(cands, goal, robot_pos, peds, weights)
+        if risk is None:
+            return cost
+        return cost + w_col * risk + w_prox * prox
+
+    def cost_terms(
+        self, cands: np.ndarray, goal: np.ndarray, robot_pos: np.ndarray, peds: np.ndarray,
+        weights: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The terms of :meth:`costs` apart, from one evaluation of the distances.
+
+        Returns:
+            the weighted progress and smoothness terms (C,), then the unweighted expected
+            collision risk and proximity cost (C,) each, both None when no pedestrian can
+            be reached within the look-ahead (both are then 0).
+        """
+        w_prog, w_smooth = self.w[2:]
         t = self.times
         path = robot_pos + cands[:, None] * t[None, :, None]  # (C, J, 2)
         path = np.clip(path, self.lo, self.hi) - robot_pos
@@ -223,11 +240,11 @@ class MPCPlanner:
         progress = (np.hypot(*goal) - to_goal.min(1)) / (self.v_max * t[-1])
         cost = -w_prog * progress + w_smooth * ((cands - self.prev) ** 2).sum(1) / self.v_max**2
         if len(peds) == 0:
-            return cost
+            return cost, None, None
         reach = self.contact + self.margin + self.v_max * t[-1]
         near = np.hypot(*peds.transpose(2, 0, 1)).min(1) < reach  # others cannot be reached
         if not near.any():
-            return cost
+            return cost, None, None
         peds, weights = peds[near].astype(np.float32), weights[near]
         # x and y apart and in place: numpy reduces a trailing axis of 2 slowly, and float32
         # halves the memory traffic of the (C, M, J) arrays
@@ -249,4 +266,4 @@ class MPCPlanner:
         dy += np.float32(1.0)
         np.maximum(dy, np.float32(0.0), out=dy)
         prox = dy.sum(-1) @ weights / len(t)
-        return cost + w_col * risk + w_prox * prox
+        return cost, risk, prox

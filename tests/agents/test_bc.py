@@ -258,3 +258,39 @@ def test_ci_sized_run_of_the_shipped_bc_setup(tmp_path) -> None:
     model, meta = load_model(res.final_model)
     assert res.timesteps == 64 and meta["config"]["bc"]["episodes"] == 2
     assert model.observation_space["planner_costs"].shape == (2 * 97,)
+
+
+def test_planner_costs_in_one_pass_equal_the_planners_weighted_costs() -> None:
+    """PlannerCosts reads both forecast terms from one evaluation of the distances: they are
+    bit for bit the costs of a risk-only and of a proximity-only planner."""
+    from crowdnav_mif.agents.obs_wrappers import PlannerCosts
+
+    env = make_env(ENV, {**CV, "density": 10}, planner_costs={"n_headings": 24,
+                                                              "speeds": [0.25, 0.5, 0.75, 1.0]})
+    wrapper = env
+    while not isinstance(wrapper, PlannerCosts):
+        wrapper = wrapper.env
+    only = {"w_progress": 0.0, "w_smooth": 0.0, "n_headings": 24,
+            "speeds": (0.25, 0.5, 0.75, 1.0)}
+    risk = MPCPlanner(w_collision=1.0, w_proximity=0.0, **only)
+    prox = MPCPlanner(w_collision=0.0, w_proximity=1.0, **only)
+    obs, _ = env.reset(seed=2)
+    risk.reset(env)
+    prox.reset(env)
+    rng = np.random.default_rng(0)
+    seen = 0
+    for _ in range(100):
+        goal = np.asarray(obs["robot"][:2], float)
+        pos = np.asarray(env.unwrapped.scene().robot_pos, float)
+        cands = risk.candidates(goal)[:97]
+        fut = risk.futures(obs)
+        want = np.clip(np.concatenate([risk.costs(cands, goal, pos, *fut),
+                                       prox.costs(cands, goal, pos, *fut)]), 0, 2) / 2
+        np.testing.assert_array_equal(obs["planner_costs"], want.astype(np.float32))
+        seen += bool(obs["planner_costs"].any())
+        obs, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        if term or trunc:
+            obs, _ = env.reset()
+            risk.reset(env)
+            prox.reset(env)
+    assert seen >= 20, seen  # pedestrians within reach: the terms were compared

@@ -8,6 +8,12 @@ horizon points over 4 s (the env's default forecast spec) and random probabiliti
 the median and the 90th percentile of the wall time of ``MPCPlanner.plan`` (the whole
 decision: interpolation, candidate costs, choice), one thread, and the median CPU time (on a
 shared machine the wall-time tail is other processes' preemption).
+
+``--features`` also times the ``planner_costs`` observation (``agents.obs_wrappers.
+PlannerCosts``: the collision risk and proximity cost of the 97 candidates of the
+``ppo_bc_costs_*`` setups): both terms from one evaluation (``MPCPlanner.cost_terms``, what
+the wrapper does) against a risk-only and a proximity-only planner each evaluating the
+distances (what it did before), interleaved, medians of the per-call CPU time.
 """
 
 from __future__ import annotations
@@ -40,12 +46,44 @@ def synthetic_obs(rng: np.random.Generator, k: int, n: int, h: int) -> dict[str,
             "forecast_prob": prob.astype(np.float32).ravel()}
 
 
+def time_features(args: argparse.Namespace, obs: list[dict[str, np.ndarray]],
+                  robot: np.ndarray) -> dict[str, float]:
+    """Median CPU ms of the planner_costs features: one pass, and two planners."""
+    h = args.points
+    only = {"w_progress": 0.0, "w_smooth": 0.0, "n_headings": 24,
+            "speeds": (0.25, 0.5, 0.75, 1.0)}
+    both = MPCPlanner(w_collision=1.0, w_proximity=1.0, **only)
+    risk = MPCPlanner(w_collision=1.0, w_proximity=0.0, **only)
+    prox = MPCPlanner(w_collision=0.0, w_proximity=1.0, **only)
+    for pl in (both, risk, prox):
+        pl.setup(args.peds, (args.peds, args.top_n, h, 2), np.arange(1, h + 1) * 4.0 / h,
+                 1.2, 0.3, 0.6, (0.0, 0.0, 15.8, 11.9), 0.3)
+    one, two = [], []
+    for i in range(args.decisions):
+        o = obs[i % len(obs)]
+        goal = o["robot"][:2].astype(float)
+        cands = both.candidates(goal)[:97]
+        fut = both.futures(o)
+        c0 = time.process_time()
+        both.cost_terms(cands, goal, robot, *fut)
+        c1 = time.process_time()
+        risk.costs(cands, goal, robot, *fut)
+        prox.costs(cands, goal, robot, *fut)
+        c2 = time.process_time()
+        one.append(c1 - c0)
+        two.append(c2 - c1)
+    return {"features_one_pass_cpu_ms": round(float(np.median(one)) * 1e3, 3),
+            "features_two_planners_cpu_ms": round(float(np.median(two)) * 1e3, 3)}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--peds", type=int, default=10)
     p.add_argument("--top-n", type=int, default=3)
     p.add_argument("--points", type=int, default=8)
     p.add_argument("--decisions", type=int, default=2000)
+    p.add_argument("--features", action="store_true",
+                   help="also time the planner_costs features: one pass against two planners")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
@@ -71,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
            "median_cpu_ms": round(float(np.median(cpu)) * 1e3, 3),
            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                       f"load {os.getloadavg()[0]:.1f}"}
+    if args.features:
+        res.update(time_features(args, obs, robot))
     if args.json:
         print(json.dumps(res))
     else:

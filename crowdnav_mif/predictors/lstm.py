@@ -92,22 +92,43 @@ class FastRollout:
         gather = torch.clamp(idx[None, :] + start[:, None], max=history.shape[1] - 1)
         disp = torch.gather(disp, 1, gather[..., None].expand(-1, -1, 2))
         x = net._inputs(disp, disp, None)
-        h = x.new_empty((b, net.hidden))
-        c = torch.empty_like(h)
-        for n in torch.unique(n_in).tolist():
-            rows = torch.nonzero(n_in == n).reshape(-1)
-            _, (h_n, c_n) = net.lstm(x[rows, :n])
-            h[rows], c[rows] = h_n[0], c_n[0]
-        rows = torch.arange(b, device=history.device)
-        hs = [h]
-        for _ in range(int(steps) - 1):
-            e = torch.relu(torch.addmm(self.b_eo, h, self.w_eo))
-            h, c = torch.lstm_cell(e, (h, c), *self.cell)
-            hs.append(h)
+        n_list = n_in.tolist()
+        weights = net.lstm._flat_weights
+        if min(n_list) == max(n_list):  # the usual case: every row has the full window
+            n = n_list[0]
+            zero = x.new_zeros((1, b, net.hidden))
+            _, h_n, c_n = torch.lstm(x[:, :n].contiguous(), (zero, zero), weights, True, 1,
+                                     0.0, False, False, True)
+            h, c = h_n[0], c_n[0]
+        else:
+            h = x.new_empty((b, net.hidden))
+            c = torch.empty_like(h)
+            for n in sorted(set(n_list)):
+                rows = torch.nonzero(n_in == n).reshape(-1)
+                _, (h_n, c_n) = net.lstm(x[rows, :n])
+                h[rows], c[rows] = h_n[0], c_n[0]
         if int(steps) < 1:
             return history.new_zeros((b, 0, 2))
-        d = torch.stack(hs, dim=1) @ self.w_o + self.b_o  # (B, steps, 2) [m]
+        hs = _closed_loop(h, c, int(steps), self.b_eo, self.w_eo, *self.cell)
+        d = hs @ self.w_o + self.b_o  # (B, steps, 2) [m]
+        rows = torch.arange(b, device=history.device)
         return history[rows, lengths - 1][:, None] + torch.cumsum(d, dim=1)
+
+
+def _closed_loop(h: torch.Tensor, c: torch.Tensor, steps: int, b_eo: torch.Tensor,
+                 w_eo: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor,
+                 b_ih: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
+    """Hidden states (B, steps, H) of the closed loop from the window's final (h, c).
+
+    (``torch.jit.script`` of this loop was measured: no faster at one row, and its addmm
+    rounds differently in the last bit, so it is plain Python.)
+    """
+    hs = [h]
+    for _ in range(steps - 1):
+        e = torch.relu(torch.addmm(b_eo, h, w_eo))
+        h, c = torch.lstm_cell(e, (h, c), w_ih, w_hh, b_ih, b_hh)
+        hs.append(h)
+    return torch.stack(hs, dim=1)
 
 
 def _fast_rollout(

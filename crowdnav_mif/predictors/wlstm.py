@@ -98,13 +98,34 @@ class _FastStage:
         self.out_w_f = out_w[:, :h].contiguous().to(dtype)
         self.out_w_b = out_w[:, h:].contiguous().to(dtype)
         self.out_b = net.out.bias.detach() * self.scale
+        self.out_b_np = self.out_b.cpu().numpy()
         self.device = net.centre.device
+        #: the recurrences' weights as ``torch.lstm`` takes them
+        self._w_fwd, self._w_bwd = list(self.fwd._flat_weights), list(self.bwd._flat_weights)
         #: forward-direction states after whole histories, keyed by the history's bytes
         self._prefix: OrderedDict[bytes, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
 
+    def _z(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised positions, float32 (the same numbers as :meth:`_tensor`)."""
+        return ((xy - self.centre) / self.scale).astype(np.float32)
+
     def _tensor(self, xy: np.ndarray) -> torch.Tensor:
-        z = (xy - self.centre) / self.scale
-        return torch.from_numpy(z.astype(np.float32)).to(self.device)
+        return torch.from_numpy(self._z(xy)).to(self.device)
+
+    def _lstm(self, weights: list[torch.Tensor], x: np.ndarray,
+              state: tuple[torch.Tensor, torch.Tensor] | None = None):
+        """One unidirectional run over time-major float32 inputs ``x`` (T, R, 2).
+
+        ``torch.lstm`` with the module's own weights: what ``nn.LSTM.forward`` calls,
+        without its per-call checks (a zero state when ``state`` is None, as there).
+        Returns the outputs (T, R, H) and the final (h, c), each (1, R, H).
+        """
+        xt = torch.from_numpy(x).to(self.device, self.dtype)
+        if state is None:
+            zero = xt.new_zeros((1, x.shape[1], self.fwd.hidden_size))
+            state = (zero, zero)
+        out, h, c = torch.lstm(xt, state, weights, True, 1, 0.0, False, False, False)
+        return out, (h, c)
 
     def _prefix_states(self, hists: list[np.ndarray]) -> tuple[torch.Tensor, torch.Tensor]:
         """Forward-direction (h, c) after each whole history, shapes (1, U, H).
@@ -114,15 +135,14 @@ class _FastStage:
         same recurrence, so the same result up to float32 rounding.
         """
         hid = self.fwd.hidden_size
-        h_out = torch.zeros(1, len(hists), hid, device=self.device, dtype=self.dtype)
-        c_out = torch.zeros_like(h_out)
-        todo, starts_h, starts_c, parts = [], [], [], []
+        found: list[tuple[torch.Tensor, torch.Tensor] | None] = []
+        todo, starts, parts = [], [], []
         for i, h in enumerate(hists):
             key = h.tobytes()
             hit = self._prefix.get(key)
+            found.append(hit)
             if hit is not None:
                 self._prefix.move_to_end(key)
-                h_out[:, i], c_out[:, i] = hit[0], hit[1]
                 continue
             start, rest = None, h
             for k in range(1, min(PREFIX_EXTEND, len(h) - 1) + 1):
@@ -130,33 +150,35 @@ class _FastStage:
                 if start is not None:
                     rest = h[-k:]
                     break
-            zero = torch.zeros(hid, device=self.device, dtype=self.dtype)
-            starts_h.append(start[0] if start is not None else zero)
-            starts_c.append(start[1] if start is not None else zero)
+            starts.append(start)
             todo.append(i)
             parts.append(rest)
         if todo:
+            zero = torch.zeros(hid, device=self.device, dtype=self.dtype)
+            s_h = torch.stack([s[0] if s is not None else zero for s in starts])[None]
+            s_c = torch.stack([s[1] if s is not None else zero for s in starts])[None]
             lens = np.array([len(r) for r in parts], np.int64)
-            s_h, s_c = torch.stack(starts_h)[None], torch.stack(starts_c)[None]
-            hn = torch.empty_like(s_h)
-            cn = torch.empty_like(s_c)
             # one unpacked run per distinct length: a row's state then comes from the same
             # kernel calls whatever else is in the batch (a packed run over mixed lengths
             # rounds differently in bfloat16, which made a track's forecasts depend on its
             # batch)
             for n in np.unique(lens).tolist():
                 grp = np.flatnonzero(lens == n)
-                x = np.stack([parts[j] for j in grp.tolist()])  # (G, n, 2)
-                g_t = torch.from_numpy(grp).to(self.device)
-                _, (h_g, c_g) = self.fwd(self._tensor(x).to(self.dtype).transpose(0, 1),
-                                         (s_h[:, g_t].contiguous(), s_c[:, g_t].contiguous()))
-                hn[:, g_t], cn[:, g_t] = h_g, c_g
-            for j, i in enumerate(todo):
-                h_out[:, i], c_out[:, i] = hn[:, j], cn[:, j]
-                self._prefix[hists[i].tobytes()] = (hn[0, j].clone(), cn[0, j].clone())
+                x = self._z(np.stack([parts[j] for j in grp.tolist()])).transpose(1, 0, 2)
+                if len(grp) == len(todo):
+                    st = (s_h, s_c)
+                else:
+                    g_t = torch.from_numpy(grp).to(self.device)
+                    st = (s_h[:, g_t].contiguous(), s_c[:, g_t].contiguous())
+                _, (h_g, c_g) = self._lstm(self._w_fwd, np.ascontiguousarray(x), st)
+                for j, g in enumerate(grp.tolist()):
+                    i = todo[g]
+                    found[i] = (h_g[0, j].clone(), c_g[0, j].clone())
+                    self._prefix[hists[i].tobytes()] = found[i]
             while len(self._prefix) > PREFIX_CACHE:
                 self._prefix.popitem(last=False)
-        return h_out, c_out
+        return (torch.stack([f[0] for f in found])[None],
+                torch.stack([f[1] for f in found])[None])
 
     def future(
         self, hists: list[np.ndarray], hinv: np.ndarray, goals: np.ndarray, t_go: np.ndarray,
@@ -167,48 +189,55 @@ class _FastStage:
         ``window`` > 0 bounds the backward direction: it starts ``window`` nominal steps
         after the last needed output (future step ``min(T_g, length)``) instead of at the
         goal, from a zero state (an approximation of the full run; 0 = the whole future).
+
+        The recurrences' inputs, the gathers and the sums run in numpy float32 (the same
+        IEEE operations in the same order as in torch, so the same numbers, at a fraction of
+        the per-call cost on a few rows); the LSTMs and the projections run in torch.
         """
         h0, c0 = self._prefix_states(hists)
-        sel = torch.from_numpy(hinv).to(self.device)
-        state = (h0[:, sel].contiguous(), c0[:, sel].contiguous())
+        r_all = len(hinv)
+        if len(hists) == 1:
+            state = (h0.expand(1, r_all, -1).contiguous(), c0.expand(1, r_all, -1).contiguous())
+        else:
+            sel = torch.from_numpy(hinv).to(self.device)
+            state = (h0[:, sel].contiguous(), c0[:, sel].contiguous())
         last = np.stack([h[-1] for h in hists])[hinv]
         n_fwd = np.minimum(t_go, length)
         m = int(n_fwd.max())
         nominal = ilm_future(last, goals, t_go, max_steps=m)  # (R, m, 2) [m]
         # The ILM nominal is linear in its end points, so the normalised nominal of any step
         # is z_last + frac * (z_goal - z_last), frac = min(k / T_g, 1) at future step k.
-        z_last = self._tensor(last)[:, None, :]
-        z_dir = self._tensor(goals)[:, None, :] - z_last
-        t_f32 = torch.from_numpy(t_go.astype(np.float32)).to(self.device)[:, None]
+        z_last = self._z(last)
+        z_dir = self._z(goals) - z_last
+        t_f32 = t_go.astype(np.float32)
         # Both directions run unpacked on right-padded rows: a step's output depends only on
         # the steps before it, so the padding after a row's end never reaches a kept output
         # (packing costs ~2x per FLOP on CPU). Forward: from the history state over the
-        # first n_fwd nominal steps.
-        k = torch.arange(1, m + 1, dtype=torch.float32, device=self.device)[None, :]
-        x_f = z_last + torch.clamp(k / t_f32, max=1.0)[..., None] * z_dir
-        h_f, _ = self.fwd(x_f.to(self.dtype).transpose(0, 1), state)  # (m, R, H)
+        # first n_fwd nominal steps; inputs time-major (m, R, 2).
+        k = np.arange(1, m + 1, dtype=np.float32)[:, None]
+        frac = np.minimum(k / t_f32[None, :], np.float32(1.0))
+        h_f, _ = self._lstm(self._w_fwd, z_last[None] + frac[..., None] * z_dir[None], state)
         # Project each direction's states to its share of the 2-d offset before gathering
         # (the output layer is linear: gamma(h->, h<-) = W-> h-> + W<- h<- + b).
-        off = (F.linear(h_f, self.out_w_f).float() + self.out_b).transpose(0, 1).contiguous()
+        off = (F.linear(h_f, self.out_w_f).float().cpu().numpy() + self.out_b_np)
+        off = np.ascontiguousarray(off.transpose(1, 0, 2))  # (R, m, 2)
         # Backward: over the nominal future only, fed reversed within each row's T_g (input i
         # is future step T_g - i), in buckets of similar T_g so that little padding is
         # computed; future step j + 1 is the backward output at index T_g - 1 - j.
         # With a window the run starts at future step s0 = min(T_g, n_fwd + window).
         s0 = t_go if window <= 0 else np.minimum(t_go, n_fwd + int(window))
-        s0_f32 = torch.from_numpy(s0.astype(np.float32)).to(self.device)[:, None]
+        s0_f32 = s0.astype(np.float32)
         back_idx = np.clip(s0[:, None] - 1 - np.arange(m)[None, :], 0, None)
         for rows, n in length_buckets(s0):
-            r_idx = torch.from_numpy(rows).to(self.device)
-            i = torch.arange(n, dtype=torch.float32, device=self.device)[None, :]
-            t_b = t_f32[r_idx]
-            frac = torch.clamp((s0_f32[r_idx] - i) / t_b, min=0.0)[..., None]
-            out_b, _ = self.bwd((z_last[r_idx] + frac * z_dir[r_idx]).to(self.dtype)
-                                .transpose(0, 1))  # (n, R_b, H)
-            # project first (R_b, n, 2), then gather the m needed steps of each row
-            p_b = F.linear(out_b, self.out_w_b).float().transpose(0, 1).reshape(-1, 2)
-            flat = back_idx[rows] + n * np.arange(len(rows))[:, None]  # into (R_b * n, 2)
-            off[r_idx] += p_b[torch.from_numpy(flat.reshape(-1))].reshape(len(rows), m, 2)
-        warped = nominal + off.double().cpu().numpy()
+            i = np.arange(n, dtype=np.float32)[:, None]
+            frac = np.maximum((s0_f32[rows][None, :] - i) / t_f32[rows][None, :],
+                              np.float32(0.0))
+            out_b, _ = self._lstm(self._w_bwd, z_last[rows][None]
+                                  + frac[..., None] * z_dir[rows][None])  # (n, R_b, H)
+            # project first (n, R_b, 2), then gather the m needed steps of each row
+            p_b = F.linear(out_b, self.out_w_b).float().cpu().numpy()
+            off[rows] += p_b[back_idx[rows], np.arange(len(rows))[:, None]]
+        warped = nominal + off
         hold = np.minimum(np.arange(length)[None, :], n_fwd[:, None] - 1)
         return np.take_along_axis(warped, hold[..., None], axis=1)
 
@@ -227,6 +256,8 @@ def length_buckets(lengths: np.ndarray) -> list[tuple[np.ndarray, int]]:
         ``(row indices, bucket length)`` pairs covering every row once.
     """
     lengths = np.asarray(lengths, np.int64)
+    if len(lengths) and lengths.min() == lengths.max():  # one length: one bucket (the DP's)
+        return [(np.arange(len(lengths)), int(lengths[0]))]
     uniq, inv = np.unique(lengths, return_inverse=True)
     uniq, counts = uniq[::-1], np.bincount(inv.reshape(-1), minlength=len(uniq))[::-1]
     lens_l, cum = uniq.tolist(), [0, *np.cumsum(counts).tolist()]
@@ -347,7 +378,7 @@ class WLSTMModel:
             return np.zeros((0, length, 2))
         hist_of, hists = _group_histories(observed)
         key = np.column_stack([hist_of, goals, t_go]).astype(np.float64)
-        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        uniq, inv = _unique_rows(key)
         u_hist, u_goal = uniq[:, 0].astype(np.int64), uniq[:, 1:3]
         u_tgo = uniq[:, 3].astype(np.int64)
         lens = np.array([len(h) for h in hists], np.int64)
@@ -407,6 +438,21 @@ def _check_rows(observed, goals, t_go, max_steps):
     if length < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     return goals, t_go, length
+
+
+def _unique_rows(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(key, axis=0, return_inverse=True)`` of a float (n, k) array, by lexsort.
+
+    The same distinct rows in the same (lexicographic) order and the same inverse; about
+    4x cheaper on the few rows of an online call.
+    """
+    order = np.lexsort(key.T[::-1])
+    s = key[order]
+    new = np.ones(len(s), bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    inv = np.empty(len(s), np.int64)
+    inv[order] = np.cumsum(new) - 1
+    return s[new], inv
 
 
 def _group_histories(observed: Sequence[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:

@@ -117,12 +117,15 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
     prediction reward`` for a forecast setup whose config sets the prediction-aware term to 0
     (the reward ablation; configs without a ``rewards`` entry keep the plain label);
     ``PPO + held`` for a policy trained on held forecasts (``held_forecast``: the forecast
-    layout without its information).
+    layout without its information); ``BC + PPO ...`` for a policy warm-started by cloning
+    the planner (a non-empty ``bc`` entry, :mod:`agents.bc`).
     """
     from crowdnav_mif.predictors import predictor_entry
 
     entry = predictor_entry(observation)  # "none": no forecast; "oracle": the ground truth
     head = "PPO residual" if cfg.get("residual") else "PPO"
+    if cfg.get("bc"):
+        head = f"BC + {head}"
     if cfg.get("held_forecast", False) and entry.forecasts:
         observation = "held"
     rewards = cfg.get("env", {}).get("rewards", {})
@@ -517,7 +520,7 @@ def reason_counts(records: Sequence[Mapping[str, Any]]) -> dict[str, int]:
 def _order(label: str) -> tuple[int, str]:
     preds = ["none", "cv", "lm", "lstm", "mif-ilm", "mif-wlstm", "oracle"]
     known = ["stay", "straight", "orca", *(f"mpc + {p}" for p in preds),
-             *(f"PPO + {p}" for p in preds)]
+             *(f"PPO + {p}" for p in preds), *(f"BC + PPO + {p}" for p in preds)]
     return (known.index(label) if label in known else len(known), label)
 
 

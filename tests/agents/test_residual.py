@@ -186,6 +186,10 @@ def test_table_labels_name_residual_and_reward_control() -> None:
     off = {"env": {"rewards": {"prediction_intrusion": 0.0}}}
     assert model_label(off, "mif-wlstm") == "PPO + mif-wlstm, no prediction reward"
     assert model_label({"env": {}}, "cv") == "PPO + cv"  # no rewards entry: the plain label
+    cloned = {"bc": {"episodes": 300}, "env": {}}
+    assert model_label(cloned, "mif-wlstm") == "BC + PPO + mif-wlstm"
+    assert model_label({**cloned, "residual": {"scale": 0.5}}, "cv") == "BC + PPO residual + cv"
+    assert model_label({"bc": {}, "env": {}}, "cv") == "PPO + cv"  # bc off: not cloned
 
 
 def test_gymnasium_check_env_passes_on_the_whole_wrapper_stack() -> None:

@@ -67,7 +67,9 @@ VARIANTS: tuple[tuple[int, int], ...] = ((340, 340), (10, 10), (10, 3), (10, 1))
 def _steady(model, kind: str, tracks, n: int, slots: tuple, t_obs: int = 60):
     """``slots`` = (forecast slots, filter slots[, algorithm]) of one variant.
 
-    The algorithm may carry overrides: ``"paper+time_to_go=learned+anchor_steps=30"``.
+    The algorithm may carry overrides: ``"paper+time_to_go=learned+anchor_steps=30"``. A named
+    WLSTM algorithm runs its own default precision (tuned: bf16, as shipped) unless an
+    override says otherwise (``tuned+precision=fp32``).
     """
     extra: dict = {}
     if len(slots) > 2:
@@ -76,6 +78,10 @@ def _steady(model, kind: str, tracks, n: int, slots: tuple, t_obs: int = 60):
         for kv in overrides:
             k, v = kv.split("=")
             extra[k] = int(v) if v.isdigit() else v
+    if "algorithm" in extra and kind == "wlstm":  # the algorithm's own default precision
+        from crowdnav_mif.predictors.mif import ALGORITHMS
+
+        extra.setdefault("precision", ALGORITHMS[extra["algorithm"]]["precision"])
     if extra.get("precision", "fp32") != getattr(model, "precision", "fp32"):
         model = _MODELS.setdefault((kind, extra["precision"]), make_motion_model(
             kind, precision=extra["precision"]))

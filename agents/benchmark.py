@@ -109,7 +109,7 @@ def planner_cell(
     }
 
 
-def model_label(cfg: Mapping[str, Any], observation: str) -> str:
+def model_label(cfg: Mapping[str, Any], observation: str, timesteps: int | None = None) -> str:
     """The table label of a PPO model: ``PPO + <predictor>`` and its variants.
 
     ``PPO residual + ...`` for a residual-on-planner policy; ``..., oracle reward`` when the
@@ -118,14 +118,15 @@ def model_label(cfg: Mapping[str, Any], observation: str) -> str:
     (the reward ablation; configs without a ``rewards`` entry keep the plain label);
     ``PPO + held`` for a policy trained on held forecasts (``held_forecast``: the forecast
     layout without its information); ``BC + PPO ...`` for a policy warm-started by cloning
-    the planner (a non-empty ``bc`` entry, :mod:`agents.bc`).
+    the planner (a non-empty ``bc`` entry, :mod:`agents.bc`), ``BC only ...`` for its step-0
+    model (``timesteps`` 0: the clone before PPO).
     """
     from crowdnav_mif.predictors import predictor_entry
 
     entry = predictor_entry(observation)  # "none": no forecast; "oracle": the ground truth
     head = "PPO residual" if cfg.get("residual") else "PPO"
     if cfg.get("bc"):
-        head = f"BC + {head}"
+        head = "BC only" + head[3:] if timesteps == 0 else f"BC + {head}"
     if cfg.get("held_forecast", False) and entry.forecasts:
         observation = "held"
     rewards = cfg.get("env", {}).get("rewards", {})
@@ -153,7 +154,8 @@ def model_cell(
     """
     from crowdnav_mif.agents.artifact import read_metadata
 
-    cfg = read_metadata(model)["config"]
+    meta = read_metadata(model)
+    cfg = meta["config"]
     trained_at = env_density(cfg["env"])
     extra = dict(env or {})
     if density is not None:
@@ -161,7 +163,8 @@ def model_cell(
     env_cfg = heldout_env_config(cfg, **extra)
     obs = predictor_of({"env": env_cfg})
     return {
-        "label": model_label(cfg, obs), "policy": "ppo", "model": str(model), "observation": obs,
+        "label": model_label(cfg, obs, meta.get("timesteps")), "policy": "ppo",
+        "model": str(model), "observation": obs,
         "train_seed": int(cfg["seed"]), "train_density": trained_at,
         "density": env_density(env_cfg),
         "env_id": cfg["env_id"], "env": env_cfg,

@@ -190,6 +190,10 @@ def test_table_labels_name_residual_and_reward_control() -> None:
     assert model_label(cloned, "mif-wlstm") == "BC + PPO + mif-wlstm"
     assert model_label({**cloned, "residual": {"scale": 0.5}}, "cv") == "BC + PPO residual + cv"
     assert model_label({"bc": {}, "env": {}}, "cv") == "PPO + cv"  # bc off: not cloned
+    assert model_label(cloned, "oracle", timesteps=0) == "BC only + oracle"  # before PPO
+    assert model_label({**cloned, "residual": {"scale": 0.5}}, "cv", timesteps=0) == \
+        "BC only residual + cv"
+    assert model_label(cloned, "cv", timesteps=2048) == "BC + PPO + cv"
 
 
 def test_gymnasium_check_env_passes_on_the_whole_wrapper_stack() -> None:

@@ -32,11 +32,6 @@ from crowdnav_mif.agents.stats import mcnemar_p
 
 from crowdnav_mif.predictors import gives_forecasts
 
-#: predictor_config of a swapped-in predictor (mif-wlstm: the settings its caches are built for)
-SOURCE_CONFIG: dict[str, dict[str, Any]] = {
-    "mif-wlstm": {"goal_slots": 1, "filter_goal_slots": 1},
-}
-
 
 def run_tag(path: Path) -> str:
     """``<run>/<file stem>`` of a saved model (``ppo_cv-d3-s0/best_model``)."""
@@ -44,11 +39,40 @@ def run_tag(path: Path) -> str:
     return f"{run.name}/{path.stem}"
 
 
+def cell_key(model: str | Path, source: str, density: int) -> str:
+    """What a cell's episodes depend on, as a short digest.
+
+    The model file's digest, the swapped setup's env config and observation options, and
+    the forecast source resolved: a built-in or plug-in predictor by its forecast-cache key
+    (config with defaults, version, weight digests), the env's own sources (held positions,
+    the oracle) by name. A retrained model under the same run name, or a changed predictor
+    default, gets a new cell instead of reusing stale episodes.
+    """
+    import json
+
+    from crowdnav_mif.agents.benchmark import builtin_predictor_key
+
+    from crowdnav_mif.io import file_digest, stable_hash
+    from crowdnav_mif.predictors import predictor_entry
+
+    setup = swapped_setup(model, source, density)
+    obs = setup.env_config["observation"]
+    name = str(obs.get("predictor", "none"))
+    entry = predictor_entry(name)
+    pred = name if entry.ground_truth or not entry.forecasts else builtin_predictor_key(
+        name, json.dumps(obs.get("predictor_config", {}) or {}, sort_keys=True))
+    return stable_hash({"model": file_digest(model), "source": source, "predictor": pred,
+                        "env": json.loads(json.dumps(setup.env_config, default=str)),
+                        "obs_options": json.loads(json.dumps(setup.obs_options,
+                                                             default=str))})[:12]
+
+
 def cell_path(out: Path, model: Path, source: str, density: int, episodes: int,
               seed_start: int) -> Path:
-    """Where a finished cell is stored."""
+    """Where a finished cell is stored (named by run, source and episodes; :func:`cell_key`)."""
     tag = run_tag(model).replace("/", "__")
-    return out / "cells" / f"{tag}__{source}__d{density}__n{episodes}__s{seed_start}.csv"
+    key = cell_key(model, source, density)
+    return out / "cells" / f"{tag}__{source}__d{density}__n{episodes}__s{seed_start}__{key}.csv"
 
 
 def swapped_setup(model: str | Path, source: str, density: int) -> Any:
@@ -66,9 +90,9 @@ def swapped_setup(model: str | Path, source: str, density: int) -> Any:
                          f"(observation.predictor 'none'): nothing to swap")
     if source == "held":
         setup.obs_options["held_forecast"] = True
-    elif source != "own":
+    elif source != "own":  # the swapped-in predictor at its default config
         obs["predictor"] = source
-        obs["predictor_config"] = dict(SOURCE_CONFIG.get(source, {}))
+        obs["predictor_config"] = {}
     return setup
 
 

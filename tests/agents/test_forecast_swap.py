@@ -106,7 +106,7 @@ def test_command_cells_match_the_evaluator_and_are_reused(tiny_cv_model, tmp_pat
     assert f"| {rows[0]['policy']} | {own_pct} |" in text
     # the own cell is the plain evaluation of the model on the same held-out episodes
     records, _ = evaluate_model(tiny_cv_model, n_episodes=3, env_overrides={"density": 1})
-    cell = next((out / "cells").glob("*__own__d1__n3__s0.csv"))
+    cell = next((out / "cells").glob("*__own__d1__n3__s0__*.csv"))
     with open(cell, newline="") as fh:
         got = [(int(r["seed"]), int(r["steps"]), r["success"]) for r in csv.DictReader(fh)]
     assert got == [(r.seed, r.steps, str(r.success)) for r in records]
@@ -153,3 +153,26 @@ def test_held_forecast_trains_and_is_labelled(tmp_path) -> None:
     mask = obs["pedestrians_mask"] > 0.5
     prob = obs["forecast_prob"].reshape(len(mask), -1)
     assert np.all(prob[mask, 0] == 1.0) and np.all(prob[:, 1:] == 0)
+
+
+def test_a_retrained_model_or_another_source_gets_its_own_cell(tiny_cv_model, tmp_path):
+    """Cells are keyed by the model file's digest and the resolved source, not the run name:
+    a model retrained under the same run name does not reuse the old model's episodes."""
+    from crowdnav_mif.agents.config import load_agent_config
+    from crowdnav_mif.agents.forecast_swap import cell_key, cell_path, swapped_setup
+    from crowdnav_mif.agents.train import train
+
+    keys = {s: cell_key(tiny_cv_model, s, 1) for s in ("own", "held", "oracle", "mif-wlstm")}
+    assert len(set(keys.values())) == 4
+    assert cell_key(tiny_cv_model, "own", 1) == keys["own"]  # stable
+    assert cell_key(tiny_cv_model, "own", 3) != keys["own"]  # another density
+    # the swapped-in MIF-WLSTM runs its default config (no degraded goal-slot override)
+    assert swapped_setup(tiny_cv_model, "mif-wlstm", 1).env_config["observation"][
+        "predictor_config"] == {}
+    longer = {**TINY, "train": {**TINY["train"], "total_timesteps": 128}}
+    again = train(load_agent_config("ppo_cv", overrides=longer),
+                  out_dir=tmp_path / "runs").final_model
+    assert again.parent.name == tiny_cv_model.parent.name  # the same run name
+    a = cell_path(tmp_path, tiny_cv_model, "own", 1, 3, 0)
+    b = cell_path(tmp_path, again, "own", 1, 3, 0)
+    assert a != b and a.name.rsplit("__", 1)[0].endswith("__own__d1__n3__s0")

@@ -274,8 +274,8 @@ class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.utils.RecordConstructorArgs.__init__(self, n_headings=n_headings, speeds=speeds)
         super().__init__(env)
         # one planner, both forecast terms from one evaluation of the distances
-        self.risk = MPCPlanner(w_collision=1.0, w_proximity=1.0, w_progress=0.0, w_smooth=0.0,
-                               n_headings=n_headings, speeds=tuple(speeds))
+        self.planner = MPCPlanner(w_collision=1.0, w_proximity=1.0, w_progress=0.0,
+                                  w_smooth=0.0, n_headings=n_headings, speeds=tuple(speeds))
         self.c = 1 + int(n_headings) * len(speeds)
         sp = dict(env.observation_space.spaces)
         sp["planner_costs"] = spaces.Box(0.0, 1.0, (2 * self.c,), np.float32)
@@ -284,17 +284,17 @@ class PlannerCosts(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _costs(self, obs: dict[str, Any]) -> dict[str, Any]:
         goal = np.asarray(obs["robot"][:2], float)
         pos = np.asarray(self.env.unwrapped.scene().robot_pos, float)
-        cands = self.risk.candidates(goal)[: self.c]  # without the "previous velocity" one
-        _, risk, prox = self.risk.cost_terms(cands, goal, pos, *self.risk.futures(obs))
+        cands = self.planner.candidates(goal)[: self.c]  # without the "previous velocity" one
+        _, risk, prox = self.planner.cost_terms(cands, goal, pos, *self.planner.futures(obs))
         if risk is None:  # nobody within reach: no risk, no proximity cost
             return dict(obs, planner_costs=np.zeros(2 * self.c, np.float32))
         costs = np.clip(np.concatenate([risk, prox]), 0.0, 2.0) / 2.0
         return dict(obs, planner_costs=costs.astype(np.float32))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Reset; the planners read the forecast layout."""
+        """Reset; the planner reads the forecast layout."""
         obs, info = self.env.reset(seed=seed, options=options)
-        self.risk.reset(self.env)
+        self.planner.reset(self.env)
         return self._costs(obs), info
 
     def step(self, action: Any):

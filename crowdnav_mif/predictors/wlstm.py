@@ -106,11 +106,8 @@ class _FastStage:
         self._prefix: OrderedDict[bytes, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
 
     def _z(self, xy: np.ndarray) -> np.ndarray:
-        """Normalised positions, float32 (the same numbers as :meth:`_tensor`)."""
+        """Normalised positions, float32."""
         return ((xy - self.centre) / self.scale).astype(np.float32)
-
-    def _tensor(self, xy: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(self._z(xy)).to(self.device)
 
     def _lstm(self, weights: list[torch.Tensor], x: np.ndarray,
               state: tuple[torch.Tensor, torch.Tensor] | None = None):

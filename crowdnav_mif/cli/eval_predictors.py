@@ -72,6 +72,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    choices=("none", "scale", "residual", "distance"),
                    help="override the algorithm's sample calibration (docs/mif.md, "
                    "'Calibrated samples')")
+    p.add_argument("--mif-config", default=None, metavar="JSON",
+                   help="further MIF config for every MIF variant, a JSON object of "
+                   "make_predictor keys (e.g. '{\"backward_window\": 5}'); the flags above "
+                   "win over it")
     p.add_argument("--planner-horizons", action="store_true",
                    help="also score 1, 3 and 4 s, and NLL at 1-5 s (NLL is the costly metric)")
     p.add_argument("--chunks", type=int, default=1, metavar="N",
@@ -82,6 +86,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_data_flag(p)
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+def _mif_config(text: str | None, models: tuple[str, ...]) -> dict:
+    """``--mif-config``: a JSON object whose keys every selected MIF predictor knows."""
+    if text is None:
+        return {}
+    import json
+
+    from crowdnav_mif.cli.trust import check_predictor_config
+
+    try:
+        cfg = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CLIError(f"--mif-config is not JSON: {exc}") from exc
+    if not isinstance(cfg, dict):
+        raise CLIError(f"--mif-config must be a JSON object, got {text!r}")
+    for key in ("tau", "p_mutation", "nti", "motion", "motion_model"):
+        if key in cfg:
+            raise CLIError(f"--mif-config: key {key!r} is set by the evaluation "
+                           "(--taus, --imm, its NTI subsets, --models)")
+    for model in models:
+        check_predictor_config(f"mif-{model}", cfg, "--mif-config")
+    return cfg
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,13 +137,14 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("--anchor-steps must be >= 0")
     if args.max_tracks is not None and args.max_tracks < 1:
         raise CLIError("--max-tracks must be >= 1")
+    extra = _mif_config(args.mif_config, args.models)
     cfg = EvalConfig(
         split=args.split, max_tracks=args.max_tracks, seed=args.seed, models=args.models,
         taus=args.taus, imm=tuple(v == "on" for v in args.imm), baselines=args.baselines,
         parts=args.parts, concurrency=args.concurrency, stride=args.stride,
         goal_slots=args.goal_slots, filter_goal_slots=args.filter_goal_slots,
         threads=args.threads, workers=args.workers, wlstm_weights=args.wlstm_weights,
-        mif_options={k: v for k, v in (
+        mif_options=extra | {k: v for k, v in (
             ("algorithm", args.algorithm), ("time_to_go", args.time_to_go),
             ("goal_sampling", args.goal_sampling), ("anchor_steps", args.anchor_steps),
             ("spread", args.spread))

@@ -50,13 +50,14 @@ def trust_scope(args: argparse.Namespace) -> Iterator[None]:
             os.environ[TRUST_ENV] = old
 
 
-def check_predictor_config(name: str, config: Mapping[str, Any]) -> None:
-    """Unknown keys of a ``--predictor-config`` are an error now, not in a worker."""
+def check_predictor_config(name: str, config: Mapping[str, Any],
+                           flag: str = "--predictor-config") -> None:
+    """Unknown keys of a ``--predictor-config`` (or ``flag``) are an error now, not in a worker."""
     from crowdnav_mif.config import ConfigError, merge_config
     from crowdnav_mif.predictors.base import predictor_defaults
 
     try:
-        merge_config(predictor_defaults(name), config, where=f"--predictor-config {name}")
+        merge_config(predictor_defaults(name), config, where=f"{flag} {name}")
     except (ConfigError, KeyError) as exc:
         raise CLIError(str(exc).strip("'\"")) from None
 

@@ -77,7 +77,9 @@ FILTER_GOAL_SLOTS: dict[str, int] = {"wlstm": 3}
 #: forecast from constant velocity into the intention-driven one (docs/mif.md, "Tuned
 #: MIF"; chosen on the validation split), then widens each intention group's samples about
 #: its weighted mean by a residual spread fitted on the train split (:mod:`.spread`,
-#: docs/mif.md "Calibrated samples").
+#: docs/mif.md "Calibrated samples"). Its row budget (3 forecast goal samples for the top
+#: intention and 1 for the others, 1 in the filter, a 5-step backward window) was chosen on
+#: the validation split: docs/mif.md, "Fewer LSTM rows per point".
 ALGORITHMS: dict[str, dict[str, Any]] = {
     "paper": {"time_to_go": "heuristic", "goal_sampling": "uniform", "anchor_steps": 0,
               "intention_prior": "uniform", "anchor": "cv", "anchor_confidence": 0.0,
@@ -85,8 +87,9 @@ ALGORITHMS: dict[str, dict[str, Any]] = {
               "goal_slots": 10, "spread": "none"},
     "tuned": {"time_to_go": "learned", "goal_sampling": "empirical", "anchor_steps": 80,
               "intention_prior": "empirical", "anchor": "lstm", "anchor_confidence": 1.0,
-              "early_forecast": "kept", "backward_window": 10, "precision": "fp32",
-              "goal_slots": 3, "spread": "residual"},
+              "early_forecast": "kept", "backward_window": 5, "precision": "fp32",
+              "goal_slots": 3, "spread": "residual", "goal_slots_rest": 1,
+              "filter_goal_slots": 1},
 }
 #: part of :meth:`MIFPredictor.cache_key`: bump when the computation changes for the same
 #: config (2: fused LSTM-anchor rollout, per-pedestrian streams, bounded backward window;
@@ -202,6 +205,10 @@ class MIFPredictor(Predictor):
             c["filter_goal_slots"] = FILTER_GOAL_SLOTS.get(getattr(self.motion, "name", ""), 10)
         if min(int(c[k]) for k in ("n_particles", "goal_slots", "filter_goal_slots", "t_f")) < 1:
             raise ValueError("n_particles, goal_slots, filter_goal_slots and t_f must be >= 1")
+        rest = c["goal_slots_rest"]
+        if rest is not None and (isinstance(rest, bool) or not isinstance(rest, (int, np.integer))
+                                 or rest < 1):
+            raise ValueError(f"goal_slots_rest must be None or an integer >= 1, got {rest!r}")
         self.goal_stats: GoalStats | None = None
         if "learned" in (c["time_to_go"],) or "empirical" in (c["goal_sampling"],
                                                               c["intention_prior"]):
@@ -245,6 +252,9 @@ class MIFPredictor(Predictor):
             # goal samples per intention in forecasts (M = plain rows); None = the algorithm's
             # (paper 10, tuned 3: docs/mif.md "Fast full-strength MIF-WLSTM")
             "goal_slots": None,
+            # the same for the forecast intentions below the most probable one (nti > 1:
+            # the env's cache keeps the top 3); None = ``goal_slots`` (paper), tuned 1
+            "goal_slots_rest": None,
             # the same in the truncated filter prediction; None = FILTER_GOAL_SLOTS of the
             # motion model (WLSTM 3, otherwise 10)
             "filter_goal_slots": None,
@@ -315,6 +325,8 @@ class MIFPredictor(Predictor):
         if self.config["spread"] == "none":  # keys of configs without it stay as they were
             key["config"] = {k: v for k, v in key["config"].items()
                              if k not in ("spread", "spread_params")}
+        if self.config["goal_slots_rest"] is None:  # the same for configs without it
+            key["config"] = {k: v for k, v in key["config"].items() if k != "goal_slots_rest"}
         key["version"] = VERSION
         mk = getattr(self.motion, "cache_key", None)
         key["motion"] = mk() if callable(mk) else {"name": getattr(self.motion, "name", "?")}
@@ -401,13 +413,15 @@ class MIFPredictor(Predictor):
 
     def _rows(
         self, items: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.random.Generator]],
-        k: int,
+        k: int, slots: Sequence[np.ndarray] | None = None,
     ) -> tuple[list[_Rows], np.ndarray, np.ndarray]:
         """Deduplicated (intention, slot) rows of several pedestrians (``k`` slots each).
 
         ``items``: per pedestrian ``(intentions, particle positions, history, rng)``. Each
         pedestrian draws its goals from its own ``rng`` in the same order as alone; the
-        rest (goal lookup, learned time-to-go) runs once over every row.
+        rest (goal lookup, learned time-to-go) runs once over every row. ``slots``: per
+        pedestrian, the number of slots (1..``k``) of each of its particles (default ``k``
+        for all): a particle's slot is its position modulo its own number.
 
         Returns:
             the rows of each pedestrian, goals (R, 2) [m] and times-to-go (R,) of all rows.
@@ -416,8 +430,8 @@ class MIFPredictor(Predictor):
         empirical = c["goal_sampling"] == "empirical" and gs is not None
         learned = c["time_to_go"] == "learned" and gs is not None
         rows, regs, us, goals, t_go, scalars = [], [], [], [], [], []
-        for intention, positions, history, rng in items:
-            key = intention * k + (positions % k)
+        for i, (intention, positions, history, rng) in enumerate(items):
+            key = intention * k + (positions % (k if slots is None else slots[i]))
             uniq, inverse = np.unique(key, return_inverse=True)
             regions = uniq // k
             rows.append(_Rows(inverse=inverse.reshape(-1), n=len(uniq), regions=regions))
@@ -564,10 +578,17 @@ class MIFPredictor(Predictor):
         selected particles: what :meth:`_predict` expands to samples.
         """
         sel = [self._selected(self._state[pid]) for pid in ids.tolist()]
+        k, rest = int(self.config["goal_slots"]), self.config["goal_slots_rest"]
+        slots = None
+        if rest is not None and int(rest) < k:  # fewer goal samples below the top intention
+            slots = []
+            for pid, s in zip(ids.tolist(), sel, strict=True):
+                st = self._state[pid]
+                top1 = self._top(st, 1)[0]
+                slots.append(np.where(st.intention[s] == top1, k, int(rest)))
         rows, goals, t_go = self._rows(
             [(self._state[pid].intention[s], s, h, self._rng(pid))
-             for pid, s, h in zip(ids.tolist(), sel, histories, strict=True)],
-            int(self.config["goal_slots"]))
+             for pid, s, h in zip(ids.tolist(), sel, histories, strict=True)], k, slots)
         observed: list[np.ndarray] = []
         for h, r in zip(histories, rows, strict=True):
             observed += [h] * r.n

@@ -55,9 +55,24 @@ def cached_rows(by_day: dict, name: str, cfg: dict, spec: ForecastSpec):
 
 def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
     """Top-1 errors (rows, 8 points) [m] of one config and seed."""
+    return errors_weighted(by_day, cfg, seed)[0]
+
+
+def errors_weighted(by_day: dict, cfg: dict, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Top-1 errors and probability-weighted errors over the cached trajectories (rows, 8) [m].
+
+    The weighted error is ``sum_k p_k |traj_k - truth|`` over the top-3 trajectories with
+    their cached probabilities renormalised: what a planner that weighs the trajectories
+    by probability is exposed to.
+    """
     spec = ForecastSpec(seed=seed)
-    return np.array([np.linalg.norm(a["traj"][r, 0] - tr.xy[i0 + 1 + spec.sub], axis=1)
-                     for a, r, tr, i0 in cached_rows(by_day, "mif-wlstm", cfg, spec)])
+    top1, weighted = [], []
+    for a, r, tr, i0 in cached_rows(by_day, "mif-wlstm", cfg, spec):
+        err = np.linalg.norm(a["traj"][r] - tr.xy[i0 + 1 + spec.sub][None], axis=-1)
+        p = np.asarray(a["prob"][r], np.float64)
+        top1.append(err[0])
+        weighted.append((p[:, None] * err).sum(axis=0) / p.sum())
+    return np.array(top1), np.array(weighted)
 
 
 def parse_run(doc: str, tracks: int, seeds: str, configs_help: str,
@@ -79,18 +94,21 @@ def main() -> None:
     args, by_day, seeds = parse_run(__doc__, 150, "0,1", "JSON: name -> mif-wlstm overrides")
     print(f"{args.split} split, first {args.tracks} tracks, seeds {args.seeds}: top-1 error of "
           "the cached forecast [m], mean over seeds; spread = max - min over seeds\n")
-    print("| config | 1 s | 2 s | 3 s | 4 s | cached rows | spread 2 s / 4 s | CPU s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| config | 1 s | 2 s | 3 s | 4 s | cached rows | spread 2 s / 4 s | "
+          "probability-weighted 2 s / 4 s | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, cfg in json.loads(args.configs).items():
-        means, cpu = [], []
+        means, wmeans, cpu = [], [], []
         for seed in seeds:
             t0 = time.process_time()
-            e = errors(by_day, cfg, seed)
+            e, w = errors_weighted(by_day, cfg, seed)
             cpu.append(time.process_time() - t0)
             means.append(e.mean(axis=0))
-        m, sp = np.mean(means, axis=0), np.ptp(means, axis=0)
+            wmeans.append(w.mean(axis=0))
+        m, sp, wm = np.mean(means, axis=0), np.ptp(means, axis=0), np.mean(wmeans, axis=0)
         print(f"| {name} | " + " | ".join(f"{x:.3f}" for x in m[[1, 3, 5, 7]])
-              + f" | {len(e)} | {sp[3]:.3f} / {sp[7]:.3f} | {np.mean(cpu):.0f} |", flush=True)
+              + f" | {len(e)} | {sp[3]:.3f} / {sp[7]:.3f} | {wm[3]:.3f} / {wm[7]:.3f} "
+              f"| {np.mean(cpu):.0f} |", flush=True)
 
 
 if __name__ == "__main__":

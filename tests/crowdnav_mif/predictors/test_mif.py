@@ -46,8 +46,13 @@ def test_backward_window_config_and_cache_key():
 
     wl = WLSTMModel.untrained(seed=0, identity=True)
     tuned, paper = (make_predictor("mif-wlstm", motion=wl, algorithm=a) for a in ("tuned", "paper"))
-    assert tuned.config["backward_window"] == 10 and paper.config["backward_window"] == 0
+    assert tuned.config["backward_window"] == 5 and paper.config["backward_window"] == 0
     assert tuned.config["goal_slots"] == 3 and paper.config["goal_slots"] == 10
+    assert tuned.config["goal_slots_rest"] == 1 and paper.config["goal_slots_rest"] is None
+    assert tuned.config["filter_goal_slots"] == 1 and paper.config["filter_goal_slots"] == 3
+    # a key the paper algorithm does not use stays out of its cache key (old caches stay valid)
+    assert "goal_slots_rest" not in paper.cache_key()["config"]
+    assert tuned.cache_key()["config"]["goal_slots_rest"] == 1
     # both algorithms default to float32 recurrences (bf16 is an option)
     assert tuned.config["precision"] == "fp32" and paper.config["precision"] == "fp32"
     assert tuned.cache_key()["version"] == VERSION
@@ -84,11 +89,38 @@ def test_filter_goal_slots_default_follows_the_motion_model():
 
     assert make_predictor("mif-ilm").config["filter_goal_slots"] == 10
     wl = WLSTMModel.untrained(seed=0, identity=True)
-    assert make_predictor("mif-wlstm", motion=wl).config["filter_goal_slots"] == 3
+    assert make_predictor("mif-wlstm", motion=wl, algorithm="paper").config[
+        "filter_goal_slots"] == 3
+    # the tuned algorithm sets its own (1: docs/mif.md "Fewer LSTM rows per point")
+    assert make_predictor("mif-wlstm", motion=wl).config["filter_goal_slots"] == 1
     p = make_predictor("mif-wlstm", motion=wl, filter_goal_slots=10)
     assert p.cache_key()["config"]["filter_goal_slots"] == 10
     with pytest.raises(ValueError, match="filter_goal_slots"):
         make_predictor("mif-ilm", filter_goal_slots=0)
+
+
+def test_goal_slots_rest_bounds_the_forecast_rows_below_the_top_intention():
+    """nti 3: the top intention gets ``goal_slots`` goal samples, the next two
+    ``goal_slots_rest`` each, so a pedestrian's forecast has at most 2 + 1 + 1 rows (before
+    the first filter iteration, when the three kept intentions have 10 particles each)."""
+    walk = np.array([3.0, 4.0]) + np.cumsum(np.full((10, 2), 0.08), axis=0)
+    rows, tops = {}, {}
+    for rest in (1, 2):
+        p = make_predictor("mif-ilm", algorithm="tuned", nti=3, goal_slots=2,
+                           goal_slots_rest=rest)
+        p.reset(np.random.default_rng(0))
+        for t in range(10):
+            p.update([0], walk[t : t + 1])
+        pred = p.predict(20)
+        rows[rest] = p.last_forecast_rows
+        top = p.top_intentions(0, 3)
+        tops[rest] = top
+        assert len(np.unique(pred.intention[0][pred.weights[0] > 0])) <= 3
+    assert rows == {1: 4, 2: 6}
+    np.testing.assert_array_equal(tops[1], tops[2])  # the same kept intentions
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="goal_slots_rest"):
+            make_predictor("mif-ilm", goal_slots_rest=bad)
 
 
 def test_log_normalise_never_nan_and_resample_in_range():

@@ -33,6 +33,11 @@ CASES = [
      "crowdnav-mif eval-predictors: error: --models: unknown name 'nosuch' (known: ilm, wlstm)"),
     (["eval-predictors", "--taus", "0"],
      "crowdnav-mif eval-predictors: error: --taus must be > 0.0, got 0.0"),
+    (["eval-predictors", "--models", "wlstm", "--mif-config", "[1]"],
+     "crowdnav-mif eval-predictors: error: --mif-config must be a JSON object, got '[1]'"),
+    (["eval-predictors", "--models", "wlstm", "--mif-config", '{"tau": 2}'],
+     "crowdnav-mif eval-predictors: error: --mif-config: key 'tau' is set by the evaluation "
+     "(--taus, --imm, its NTI subsets, --models)"),
     (["train-lstm", "--epochs", "-1"],
      "crowdnav-mif train-lstm: error: --epochs must be >= 1, got -1"),
     (["train-wlstm", "--lr", "0"],
@@ -108,3 +113,13 @@ def test_sweep_preset_and_its_narrowing():
                                       "--episodes", "50", "--planners", "cv", "--out", "x"])
     _apply_sweep(args)
     assert (args.episodes_by_density, args.planners, args.out) == ({10: 50}, ["cv"], "x")
+
+
+def test_a_misspelt_mif_config_key_is_one_line(capsys, tmp_path):
+    assert main(["eval-predictors", "--models", "wlstm", "--mif-config",
+                 '{"backwrd_window": 5}', "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err
+    assert err.startswith("crowdnav-mif eval-predictors: error: unknown key 'backwrd_window' in "
+                          "--mif-config mif-wlstm (known keys: ")
+    assert list(tmp_path.iterdir()) == []

@@ -7,7 +7,6 @@ heavy imports happen inside the handlers so ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from crowdnav_mif.cli.common import (
     check_number,
     emit_json,
     engine_of,
+    json_object,
     markdown_table,
 )
 from crowdnav_mif.cli.trust import add_trust_flag, check_out, check_predictor_config
@@ -323,12 +323,7 @@ def _forecast_env(args: argparse.Namespace, predictor: str) -> dict[str, Any]:
             raise CLIError(f"--predictor-config wants PRED=JSON, got {item!r}")
         if name != predictor:
             continue
-        try:
-            cfg = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CLIError(f"--predictor-config {name}: not JSON: {exc}") from exc
-        if not isinstance(cfg, dict):
-            raise CLIError(f"--predictor-config {name}: must be a JSON object, got {text!r}")
+        cfg = json_object(f"--predictor-config {name}", text)
         check_predictor_config(name, cfg)
         obs["predictor_config"] = cfg
     return {"observation": obs} if obs else {}

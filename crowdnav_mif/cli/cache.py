@@ -7,7 +7,6 @@ learned predictors) are imported inside the handlers so ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from typing import Any
@@ -19,6 +18,7 @@ from crowdnav_mif.cli.common import (
     add_json_flag,
     emit_json,
     engine_of,
+    json_object,
     markdown_table,
 )
 
@@ -99,13 +99,7 @@ def env_config_of(args: argparse.Namespace) -> dict[str, Any]:
     if "predictor" not in obs:
         raise CLIError("name a predictor (--predictor mif-wlstm) or an agent setup (CONFIG)")
     if args.predictor_config is not None:
-        try:
-            pc = json.loads(args.predictor_config)
-        except json.JSONDecodeError as exc:
-            raise CLIError(f"--predictor-config is not JSON: {exc}") from exc
-        if not isinstance(pc, dict):
-            raise CLIError("--predictor-config must be a JSON object")
-        obs["predictor_config"] = pc
+        obs["predictor_config"] = json_object("--predictor-config", args.predictor_config)
     env["observation"] = obs
     if args.data is not None:
         env["data"] = args.data

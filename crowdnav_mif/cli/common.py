@@ -45,6 +45,19 @@ def check_names(flag: str, names: Iterable[str], known: Iterable[str]) -> None:
             raise CLIError(f"{flag}: unknown name '{n}' (known: {', '.join(known)})")
 
 
+def json_object(flag: str, text: str) -> dict[str, Any]:
+    """The JSON object a flag was given; a one-line ``CLIError`` naming ``flag`` otherwise."""
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CLIError(f"{flag} is not JSON: {exc}") from exc
+    if not isinstance(value, dict):
+        raise CLIError(f"{flag} must be a JSON object, got {text!r}")
+    return value
+
+
 def env_predictor_names() -> list[str]:
     """Predictor names the env's ``observation.predictor`` accepts."""
     from crowdnav_mif.predictors.base import env_predictor_names as names

@@ -92,16 +92,10 @@ def _mif_config(text: str | None, models: tuple[str, ...]) -> dict:
     """``--mif-config``: a JSON object whose keys every selected MIF predictor knows."""
     if text is None:
         return {}
-    import json
-
+    from crowdnav_mif.cli.common import json_object
     from crowdnav_mif.cli.trust import check_predictor_config
 
-    try:
-        cfg = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CLIError(f"--mif-config is not JSON: {exc}") from exc
-    if not isinstance(cfg, dict):
-        raise CLIError(f"--mif-config must be a JSON object, got {text!r}")
+    cfg = json_object("--mif-config", text)
     for key in ("tau", "p_mutation", "nti", "motion", "motion_model"):
         if key in cfg:
             raise CLIError(f"--mif-config: key {key!r} is set by the evaluation "

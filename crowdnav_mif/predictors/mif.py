@@ -253,10 +253,11 @@ class MIFPredictor(Predictor):
             # (paper 10, tuned 3: docs/mif.md "Fast full-strength MIF-WLSTM")
             "goal_slots": None,
             # the same for the forecast intentions below the most probable one (nti > 1:
-            # the env's cache keeps the top 3); None = ``goal_slots`` (paper), tuned 1
+            # the env's cache keeps the top 3); None = ``goal_slots`` (paper), tuned 1; a
+            # value above ``goal_slots`` is ``goal_slots``
             "goal_slots_rest": None,
-            # the same in the truncated filter prediction; None = FILTER_GOAL_SLOTS of the
-            # motion model (WLSTM 3, otherwise 10)
+            # the same in the truncated filter prediction; None = the algorithm's (tuned 1),
+            # else FILTER_GOAL_SLOTS of the motion model (WLSTM 3, otherwise 10)
             "filter_goal_slots": None,
             "max_row_steps": 400_000,  # rows x T_g per motion-model call (memory bound)
             # "paper" | "tuned": the defaults of the next three keys (ALGORITHMS)

@@ -53,11 +53,6 @@ def cached_rows(by_day: dict, name: str, cfg: dict, spec: ForecastSpec):
                 yield a, r, tr, i0
 
 
-def errors(by_day: dict, cfg: dict, seed: int) -> np.ndarray:
-    """Top-1 errors (rows, 8 points) [m] of one config and seed."""
-    return errors_weighted(by_day, cfg, seed)[0]
-
-
 def errors_weighted(by_day: dict, cfg: dict, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Top-1 errors and probability-weighted errors over the cached trajectories (rows, 8) [m].
 

@@ -52,6 +52,10 @@ BC_DEFAULTS: dict[str, Any] = {
     # mean in PPO's first rollouts); None keeps what the fit left
     "log_std": -1.0,
     "planner": {},  # MPCPlanner keyword arguments of the expert (defaults: the benchmark's)
+    # what the expert plans on: "forecast" (the setup's own forecast, the planner the policy
+    # can match) or "truth" (the pedestrians' recorded future, the oracle's planner: a
+    # privileged teacher; the student still sees only its own observation)
+    "expert": "forecast",
 }
 
 
@@ -73,6 +77,9 @@ def bc_config(config: Mapping[str, Any]) -> dict[str, Any] | None:
     if not float(cfg["learning_rate"]) > 0.0:
         raise ConfigError(f"agent config 'bc.learning_rate' must be > 0, "
                           f"got {cfg['learning_rate']!r}")
+    if cfg["expert"] not in ("forecast", "truth"):
+        raise ConfigError(f"agent config 'bc.expert' must be 'forecast' or 'truth', "
+                          f"got {cfg['expert']!r}")
     MPCPlanner(**dict(cfg["planner"]))  # bad planner keys fail here, in the parent
     return cfg
 
@@ -84,24 +91,33 @@ class PlannerExpert(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Puts the planner's velocity for each observation in ``info["expert_velocity"]`` [m/s].
 
     Wraps the env directly (below every observation wrapper), so the planner reads the
-    env's own forecast. After each step the planner's previous velocity (its smoothness
-    term) is the velocity that was applied, whoever chose it.
+    env's own forecast; with ``truth`` it reads the pedestrians' recorded future instead
+    (``env.unwrapped.true_future()``, the oracle's forecast: a privileged expert whose labels
+    the student, which sees only its own forecast, learns to approach). After each step the
+    planner's previous velocity (its smoothness term) is the velocity that was applied,
+    whoever chose it.
     """
 
-    def __init__(self, env: gym.Env, planner: Mapping[str, Any] | None = None) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, planner=planner)
+    def __init__(self, env: gym.Env, planner: Mapping[str, Any] | None = None,
+                 truth: bool = False) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, planner=planner, truth=truth)
         super().__init__(env)
         self.planner = MPCPlanner(**dict(planner or {}))
+        self.truth = bool(truth)
 
     def _label(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, Any]:
         u = self.env.unwrapped
-        v = self.planner.plan(obs, np.asarray(u.scene().robot_pos, float))
-        return dict(info, expert_velocity=v)
+        pos = np.asarray(u.scene().robot_pos, float)
+        if self.truth:
+            from crowdnav_mif.agents.obs_wrappers import true_forecast
+
+            obs = true_forecast(self.env, obs, pos, self.planner.f_shape)
+        return dict(info, expert_velocity=self.planner.plan(obs, pos))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset env and planner; label the first observation."""
         obs, info = self.env.reset(seed=seed, options=options)
-        self.planner.reset(self.env)
+        self.planner.reset(self.env, truth=self.truth)
         return obs, self._label(obs, info)
 
     def step(self, action: Any):
@@ -340,7 +356,7 @@ def _expert_venv(config: Mapping[str, Any], cfg: Mapping[str, Any], seed: int) -
     n = int(config["train"]["n_envs"])
     cls = SubprocVecEnv if n > 1 and config["train"]["vec_env"] != "dummy" else DummyVecEnv
     fn = partial(make_env, config["env_id"], config["env"], expert=dict(cfg["planner"]),
-                 **obs_options(config))
+                 expert_truth=cfg["expert"] == "truth", **obs_options(config))
     return make_vec_env(fn, n_envs=n, seed=seed, vec_env_cls=cls)
 
 

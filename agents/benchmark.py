@@ -121,7 +121,8 @@ def model_label(cfg: Mapping[str, Any], observation: str, timesteps: int | None 
     the planner (a non-empty ``bc`` entry, :mod:`agents.bc`), ``BC only ...`` for its step-0
     model (``timesteps`` 0: the clone before PPO); ``..., privileged critic`` for a policy
     trained with a critic that read the true future (``privileged_critic``; the actor acts
-    on the observation alone).
+    on the observation alone); ``..., truth teacher`` for a clone of the planner that read
+    the true future (``bc.expert`` "truth").
     """
     from crowdnav_mif.predictors import predictor_entry
 
@@ -137,6 +138,8 @@ def model_label(cfg: Mapping[str, Any], observation: str, timesteps: int | None 
     if entry.forecasts and "prediction_intrusion" in rewards \
             and float(rewards["prediction_intrusion"]) == 0.0:
         tail = ", no prediction reward"  # the reward ablation: the term set to 0 explicitly
+    if cfg.get("bc") and cfg["bc"].get("expert", "forecast") == "truth":
+        tail += ", truth teacher"
     if cfg.get("privileged_critic") is not None and (timesteps is None or timesteps > 0):
         tail += ", privileged critic"  # (a step-0 clone has had no update from that critic)
     return f"{head} + {observation}{tail}"

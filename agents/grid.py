@@ -53,6 +53,10 @@ SETUP_CONFIG: dict[str, str] = {
     "bc-none-privileged": "ppo_bc_costs_none_privileged",
     "bc-cv-privileged": "ppo_bc_costs_cv_privileged",
     "bc-mif-wlstm-privileged": "ppo_bc_costs_mif_wlstm_privileged",
+    # the privileged setup cloned from the planner that reads the true future (a teacher)
+    "bc-mif-wlstm-teacher": "ppo_bc_costs_mif_wlstm_teacher",
+    # the residual on MPC + mif-wlstm with the planner's costs and the privileged critic
+    "residual-bc-mif-wlstm-privileged": "ppo_residual_bc_costs_mif_wlstm_privileged",
 }
 
 

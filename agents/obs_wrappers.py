@@ -337,13 +337,24 @@ class PrivilegedCosts(PlannerCosts):
         self.planner.reset(self.env, truth=True)
 
     def _futures(self, obs: dict[str, Any], pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        truth = self.env.unwrapped.true_future()
-        k, _, h, _ = self.planner.f_shape
-        n = len(truth.traj)
-        traj = np.zeros((k, 1, h, 2), np.float32)
-        prob = np.zeros((k, 1), np.float32)
-        traj[:n, 0] = truth.traj[:, 0] - pos.astype(np.float32)
-        prob[:n, 0] = 1.0
-        return self.planner.futures({"pedestrians": obs["pedestrians"],
-                                     "pedestrians_mask": obs["pedestrians_mask"],
-                                     "forecast": traj, "forecast_prob": prob})
+        return self.planner.futures(true_forecast(self.env, obs, pos, self.planner.f_shape))
+
+
+def true_forecast(env: gym.Env, obs: dict[str, Any], pos: np.ndarray,
+                  shape: tuple[int, ...]) -> dict[str, Any]:
+    """``obs`` with its forecast entries replaced by the recorded future (privileged).
+
+    What the oracle predictor would put in the observation, in the layout of an
+    :class:`agents.planner.MPCPlanner` reset with ``truth=True`` (``shape`` its
+    ``f_shape``: K slots x 1 trajectory x H points): ``forecast`` relative to the robot at
+    ``pos``, ``forecast_prob`` 1 for each present slot. For privileged learners only (a
+    critic's features, an expert's labels), never for an action at test time.
+    """
+    truth = env.unwrapped.true_future()
+    k, _, h, _ = shape
+    n = len(truth.traj)
+    traj = np.zeros((k, 1, h, 2), np.float32)
+    prob = np.zeros((k, 1), np.float32)
+    traj[:n, 0] = truth.traj[:, 0] - np.asarray(pos, np.float32)
+    prob[:n, 0] = 1.0
+    return dict(obs, forecast=traj, forecast_prob=prob)

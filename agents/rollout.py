@@ -66,7 +66,7 @@ def make_env(
     forecast_features: bool = False, residual: Mapping[str, Any] | None = None,
     held_forecast: bool = False, expert: Mapping[str, Any] | None = None,
     planner_costs: Mapping[str, Any] | None = None,
-    privileged_costs: Mapping[str, Any] | None = None,
+    privileged_costs: Mapping[str, Any] | None = None, expert_truth: bool = False,
 ) -> EpisodeSeeds:
     """``gym.make(env_id, config=env_config)`` wrapped in :class:`EpisodeSeeds`.
 
@@ -86,7 +86,8 @@ def make_env(
     future (:class:`~agents.obs_wrappers.PrivilegedCosts`, for a privileged critic only);
     ``expert`` (MPCPlanner kwargs; None: off) labels each observation with the planner's
     action in this policy's action space, ``info["expert_action"]`` (:mod:`agents.bc`: the
-    planner reads the env's own observation, below every other wrapper).
+    planner reads the env's own observation, below every other wrapper; with
+    ``expert_truth`` it plans on the pedestrians' recorded future instead).
     Importing ``crowdnav_mif``
     registers the forum ids, also inside SubprocVecEnv workers.
     """
@@ -99,7 +100,7 @@ def make_env(
     if expert is not None:
         from crowdnav_mif.agents.bc import PlannerExpert
 
-        env = PlannerExpert(env, expert)
+        env = PlannerExpert(env, expert, truth=expert_truth)
     if held_forecast:
         from crowdnav_mif.agents.obs_wrappers import HeldForecast
 

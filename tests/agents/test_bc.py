@@ -56,6 +56,34 @@ def test_expert_labels_of_the_residual_on_its_own_planner_are_zero() -> None:
     assert np.abs(np.array(labels)).max() < 1e-5
 
 
+def test_truth_expert_labels_are_the_oracle_planners_whatever_the_forecast() -> None:
+    """``bc.expert: truth``: the expert plans on the recorded future, so on a CV-forecast env
+    its labels are those of the planner reading the oracle's forecast, state by state (the
+    same actions drive both envs); the CV planner's own labels differ where people turn."""
+    dense = {"density": 6, "observation": {"forecast_mode": "online"}}
+    oracle = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "oracle"}},
+                      expert={})
+    cv = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "cv"}},
+                  expert={}, expert_truth=True)
+    cv_own = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "cv"}},
+                      expert={})
+    rng = np.random.default_rng(3)
+    infos = [env.reset(seed=7)[1] for env in (oracle, cv, cv_own)]
+    seen = differs = 0
+    for _ in range(60):
+        np.testing.assert_allclose(infos[1]["expert_action"], infos[0]["expert_action"],
+                                   atol=1e-5)
+        differs += not np.allclose(infos[2]["expert_action"], infos[0]["expert_action"],
+                                   atol=1e-3)
+        seen += 1
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        steps = [env.step(action) for env in (oracle, cv, cv_own)]
+        infos = [out[4] for out in steps]
+        if any(out[2] or out[3] for out in steps):
+            break
+    assert seen > 20 and differs >= 3, (seen, differs)
+
+
 def test_collect_keeps_each_states_own_label_and_return() -> None:
     from crowdnav_mif.agents.bc import _returns, collect
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -159,6 +187,8 @@ def test_bc_config_errors_name_the_key() -> None:
         load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
     with pytest.raises(ConfigError, match="'bc.epochs' must be an integer >= 1"):
         load_agent_config("ppo_cv", overrides={"bc": {"epochs": 0}})
+    with pytest.raises(ConfigError, match="'bc.expert' must be 'forecast' or 'truth', got 'oracle'"):
+        load_agent_config("ppo_cv", overrides={"bc": {"expert": "oracle"}})
     with pytest.raises(ConfigError, match="'curriculum.densities' must be a list"):
         load_agent_config("ppo_cv", overrides={"curriculum": {"densities": [3, 0]}})
 

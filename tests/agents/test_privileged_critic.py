@@ -111,3 +111,7 @@ def test_a_privileged_critic_policy_is_labelled_as_such() -> None:
     assert model_label(cfg, "cv") == "BC + PPO + cv, privileged critic"
     assert model_label(cfg, "cv", timesteps=0) == "BC only + cv"  # the clone: no PPO update
     assert model_label(load_agent_config("ppo_bc_costs_cv"), "cv") == "BC + PPO + cv"
+    teacher = load_agent_config("ppo_bc_costs_mif_wlstm_teacher")
+    assert model_label(teacher, "mif-wlstm", timesteps=0) == "BC only + mif-wlstm, truth teacher"
+    assert model_label(teacher, "mif-wlstm") == \
+        "BC + PPO + mif-wlstm, truth teacher, privileged critic"

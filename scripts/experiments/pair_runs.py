@@ -10,7 +10,8 @@ A benchmark run pairs its own rows; a row evaluated later (a new model) is paire
 earlier run's rows when both ran the same episodes. This writes the rows of ``--density``
 of the first run and the rows of the second that the first lacks into one episodes file,
 after checking that the rows both runs hold (``--check``, e.g. a planner row) agree episode
-by episode (the same seeds, starts, goals and outcomes), then prints ``crowdnav-mif
+by episode (``--rename`` gives a row of the second run another label first, for two runs
+of one setup) (the same seeds, starts, goals and outcomes), then prints ``crowdnav-mif
 compare`` of that file against ``--reference`` and the at-fault collisions paired the same
 way (episodes only this row / only the reference collided at fault, exact McNemar p).
 """
@@ -43,9 +44,15 @@ def main() -> None:
     ap.add_argument("--check", nargs="+", required=True, help="rows both runs hold")
     ap.add_argument("--reference", required=True)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--rename", nargs=2, action="append", default=[], metavar=("ROW", "AS"),
+                    help="the second run's row ROW enters as AS (two runs of one setup share "
+                         "a label; repeatable)")
     args = ap.parse_args()
     first = [r for r in _rows(args.first) if r["density"] == args.density]
     second = [r for r in _rows(args.second) if r["density"] == args.density]
+    names = dict(args.rename)
+    for r in second:
+        r["policy"] = names.get(r["policy"], r["policy"])
     for row in args.check:
         a = {r["seed"]: tuple(r[k] for k in SAME) for r in first if r["policy"] == row}
         b = {r["seed"]: tuple(r[k] for k in SAME) for r in second if r["policy"] == row}
@@ -59,7 +66,8 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=list(first[0]))
         writer.writeheader()
         writer.writerows(rows)
-    subprocess.run(["crowdnav-mif", "compare", str(args.out), "--reference", args.reference],
+    subprocess.run([sys.executable, "-m", "crowdnav_mif", "compare", str(args.out),
+                    "--reference", args.reference],
                    check=True)
     fault = {}
     for r in rows:

@@ -1,7 +1,7 @@
 r"""The MPC planner on a training run's held-out episodes: the line to read its curve against.
 
-docs/agents.md, "Residual on the planner, and a slower fine-tuning". A run's EvalCallback scores each
-checkpoint by the mean return on fixed train-split episodes (``train.eval_seed`` ...,
+docs/agents.md, "Residual on the planner, and a slower fine-tuning". A run's EvalCallback
+scores each checkpoint by the mean return on fixed train-split episodes (``train.eval_seed`` ...,
 ``train.n_eval_episodes``, the run's reward). This plays the same episodes with the MPC
 planner that reads the run's forecast (the expert its BC cloned, the planner a residual
 corrects) and prints its mean return and success, so a curve's "0.94" can be read against

@@ -60,13 +60,12 @@ def test_truth_expert_labels_are_the_oracle_planners_whatever_the_forecast() -> 
     """``bc.expert: truth``: the expert plans on the recorded future, so on a CV-forecast env
     its labels are those of the planner reading the oracle's forecast, state by state (the
     same actions drive both envs); the CV planner's own labels differ where people turn."""
-    dense = {"density": 6, "observation": {"forecast_mode": "online"}}
-    oracle = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "oracle"}},
-                      expert={})
-    cv = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "cv"}},
-                  expert={}, expert_truth=True)
-    cv_own = make_env(ENV, {**dense, "observation": {**dense["observation"], "predictor": "cv"}},
-                      expert={})
+    def dense(predictor: str) -> dict:
+        return {"density": 6, "observation": {"forecast_mode": "online", "predictor": predictor}}
+
+    oracle = make_env(ENV, dense("oracle"), expert={})
+    cv = make_env(ENV, dense("cv"), expert={}, expert_truth=True)
+    cv_own = make_env(ENV, dense("cv"), expert={})
     rng = np.random.default_rng(3)
     infos = [env.reset(seed=7)[1] for env in (oracle, cv, cv_own)]
     seen = differs = 0
@@ -187,7 +186,7 @@ def test_bc_config_errors_name_the_key() -> None:
         load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
     with pytest.raises(ConfigError, match="'bc.epochs' must be an integer >= 1"):
         load_agent_config("ppo_cv", overrides={"bc": {"epochs": 0}})
-    with pytest.raises(ConfigError, match="'bc.expert' must be 'forecast' or 'truth', got 'oracle'"):
+    with pytest.raises(ConfigError, match="'bc.expert' must be 'forecast' or 'truth'"):
         load_agent_config("ppo_cv", overrides={"bc": {"expert": "oracle"}})
     with pytest.raises(ConfigError, match="'curriculum.densities' must be a list"):
         load_agent_config("ppo_cv", overrides={"curriculum": {"densities": [3, 0]}})

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from crowdnav_mif.agents.config import eval_env_config
 from crowdnav_mif.agents.planner import MPCPlanner
-from crowdnav_mif.agents.rollout import make_env
+from crowdnav_mif.agents.rollout import make_env, run_episodes
 
 
 def main() -> None:
@@ -35,19 +35,11 @@ def main() -> None:
         raise SystemExit(f"{path}: {exc}") from None
     tr = config["train"]
     seeds = list(range(int(tr["eval_seed"]), int(tr["eval_seed"]) + int(tr["n_eval_episodes"])))
-    env = make_env(config["env_id"], eval_env_config(config), seeds=seeds)
+    env = make_env(config["env_id"], eval_env_config(config))
     planner = MPCPlanner(**dict((config.get("bc") or {}).get("planner", {})))
-    returns, successes = [], []
-    for _ in seeds:
-        obs, _ = env.reset()
-        planner.reset(env)
-        total, done, info = 0.0, False, {}
-        while not done:
-            obs, reward, term, trunc, info = env.step(planner.act(obs, env))
-            total += float(reward)
-            done = term or trunc
-        returns.append(total)
-        successes.append(bool(info.get("success", False)))
+    records = run_episodes(env, planner, seeds)  # reset(seed=s): the EvalCallback's episodes
+    returns = [r.reward_sum for r in records]
+    successes = [r.success for r in records]
     print(json.dumps({"run": str(args.run), "episodes": len(seeds),
                       "predictor": config["env"]["observation"]["predictor"],
                       "mean_return": round(float(np.mean(returns)), 3),

@@ -33,6 +33,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from crowdnav_mif.agents.obs_wrappers import true_forecast
 from crowdnav_mif.agents.planner import MPCPlanner
 
 from crowdnav_mif.config import ConfigError, merge_config
@@ -109,8 +110,6 @@ class PlannerExpert(gym.Wrapper, gym.utils.RecordConstructorArgs):
         u = self.env.unwrapped
         pos = np.asarray(u.scene().robot_pos, float)
         if self.truth:
-            from crowdnav_mif.agents.obs_wrappers import true_forecast
-
             obs = true_forecast(self.env, obs, pos, self.planner.f_shape)
         return dict(info, expert_velocity=self.planner.plan(obs, pos))
 

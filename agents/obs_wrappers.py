@@ -125,6 +125,8 @@ class GoalFrame(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if kind != "holonomic":
             raise ValueError(f"goal_frame needs action_type 'holonomic', got '{kind}'")
         self._cs = (1.0, 0.0)
+        # each entry's Box bounds and dtype, read once (np.clip's wrapper costs more here)
+        self._boxes = {k: (b.low, b.high, b.dtype) for k, b in self.observation_space.items()}
 
     @property
     def frame(self) -> tuple[float, float]:
@@ -144,9 +146,9 @@ class GoalFrame(gym.Wrapper, gym.utils.RecordConstructorArgs):
         for key in self.PAIR_KEYS:
             if key in obs:
                 out[key] = _rotate_pairs(np.asarray(obs[key], np.float64), c, -s)
-        for key, val in out.items():  # back to the Box dtype and bounds
-            box = self.observation_space[key]
-            out[key] = np.clip(val, box.low, box.high).astype(box.dtype)
+        for key, val in out.items():  # back to the Box dtype and bounds (np.clip's values)
+            low, high, dtype = self._boxes[key]
+            out[key] = np.minimum(np.maximum(val, low), high).astype(dtype)
         return out
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -32,10 +32,12 @@ where no contact is predicted (and tells directions apart when one already is); 
 is the progress to the goal over the look-ahead; the last one penalises changes of velocity.
 
 Candidates: stop, and ``n_headings`` headings (the first toward the goal) x ``speeds``
-(fractions of v_max), plus the previous velocity. Everything is one vectorised numpy
-evaluation of (candidates x trajectories x plan times) distances: at 10 pedestrians x 3
-trajectories x 40 plan times (4 s) x 98 candidates that is about 118k distances, within the
-2 ms budget per decision (``scripts/bench/bench_planner.py``). A torch sampler such as
+(fractions of v_max), plus the previous velocity. The (candidates x trajectories x plan
+times) distances, about 118k at 10 pedestrians x 3 trajectories x 40 plan times (4 s) x 98
+candidates, are one compiled loop (:mod:`agents.contact_kernel`, numba; bit for bit the
+numpy formulation it replaced, with a broad phase that skips blocks of plan times too far
+apart to count), 0.77 ms per decision against 3.13 ms for numpy
+(``scripts/bench/bench_planner.py``; budget 2 ms). A torch sampler such as
 ``pytorch-mppi`` would buy nothing here: its iterative importance sampling over action
 sequences needs tens of samples x iterations per decision plus torch's per-call overhead
 (tens of microseconds per op on CPU), and the forecast is a fixed set of trajectories, not a
@@ -49,6 +51,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from crowdnav_mif.agents.contact_kernel import contact_terms
 from crowdnav_mif.agents.schema import PlannerConfig
 
 from crowdnav_mif.schema import defaults, validate
@@ -242,36 +245,27 @@ class MPCPlanner:
         """
         w_prog, w_smooth = self.w[2:]
         t = self.times
-        path = robot_pos + cands[:, None] * t[None, :, None]  # (C, J, 2)
-        path = np.clip(path, self.lo, self.hi) - robot_pos
-        to_goal = np.hypot(*(goal - path).transpose(2, 0, 1))  # (C, J)
-        progress = (np.hypot(*goal) - to_goal.min(1)) / (self.v_max * t[-1])
+        # x and y apart: numpy loops over a trailing axis of 2 slowly (an inner loop per pair)
+        (rx, ry), (gx, gy) = robot_pos, goal
+        px = np.clip(rx + cands[:, 0, None] * t, self.lo[0], self.hi[0]) - rx  # (C, J)
+        py = np.clip(ry + cands[:, 1, None] * t, self.lo[1], self.hi[1]) - ry
+        to_goal = np.hypot(gx - px, gy - py)  # (C, J)
+        progress = (np.hypot(gx, gy) - to_goal.min(1)) / (self.v_max * t[-1])
         cost = -w_prog * progress + w_smooth * ((cands - self.prev) ** 2).sum(1) / self.v_max**2
         if len(peds) == 0:
             return cost, None, None
         reach = self.contact + self.margin + self.v_max * t[-1]
-        near = np.hypot(*peds.transpose(2, 0, 1)).min(1) < reach  # others cannot be reached
+        near = np.hypot(peds[..., 0], peds[..., 1]).min(1) < reach  # others cannot be reached
         if not near.any():
             return cost, None, None
         peds, weights = peds[near].astype(np.float32), weights[near]
-        # x and y apart and in place: numpy reduces a trailing axis of 2 slowly, and float32
-        # halves the memory traffic of the (C, M, J) arrays
-        px, py = (np.ascontiguousarray(path[..., i], np.float32)[:, None] for i in (0, 1))
-        gap = px - np.ascontiguousarray(peds[..., 0])[None]  # (C, M, J)
-        dy = py - np.ascontiguousarray(peds[..., 1])[None]
-        np.multiply(gap, gap, out=gap)
-        np.multiply(dy, dy, out=dy)
-        gap += dy
-        np.sqrt(gap, out=gap)
-        gap -= np.float32(self.contact)  # surface gap [m]
         arrived = np.maximum.accumulate(to_goal < self.tol, axis=1)  # the episode is over
-        hit = gap < self.margin
-        hit &= ~arrived[:, None]
-        idx = np.argmax(hit, -1)  # first predicted contact, (C, M)
-        first = np.where(np.take_along_axis(hit, idx[..., None], -1)[..., 0], t[idx], np.inf)
+        # one compiled loop over (candidate, trajectory, plan time): agents.contact_kernel
+        first, prox = contact_terms(
+            px.astype(np.float32), py.astype(np.float32),
+            np.ascontiguousarray(peds[..., 0]), np.ascontiguousarray(peds[..., 1]),
+            arrived, t, np.float32(self.contact), np.float32(self.margin),
+            np.float32(-1.0 / self.comfort))
         risk = np.exp(-first / self.tau) @ weights
-        np.multiply(gap, np.float32(-1.0 / self.comfort), out=dy)
-        dy += np.float32(1.0)
-        np.maximum(dy, np.float32(0.0), out=dy)
-        prox = dy.sum(-1) @ weights / len(t)
+        prox = prox @ weights / len(t)
         return cost, risk, prox

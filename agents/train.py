@@ -149,16 +149,16 @@ VEC_ENVS = ("subproc", "dummy", "sharded")
 
 
 def _vec_env(config: Mapping[str, Any]):
-    from crowdnav_mif.agents.vec import ShardedVecEnv
+    from crowdnav_mif.agents.vec import LeanDummyVecEnv, ShardedVecEnv
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
     tr = config["train"]
     n = int(tr["n_envs"])
     kind = tr["vec_env"]
     if kind not in VEC_ENVS:
         raise ValueError(f"train.vec_env must be one of {VEC_ENVS}, got '{kind}'")
-    cls: Any = DummyVecEnv
+    cls: Any = LeanDummyVecEnv
     kwargs: dict[str, Any] = {}
     if kind == "subproc" and n > 1:
         cls = SubprocVecEnv

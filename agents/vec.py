@@ -8,8 +8,9 @@ on one core. Here each of ``n_workers`` processes holds an SB3 ``DummyVecEnv`` o
 share of the envs: one message per worker per step, the envs stepped on all cores, and the
 policy sees one batch of all envs (the layout of sample-factory's and EnvPool's workers,
 without their dependencies). Auto-reset, ``terminal_observation`` and seeding are
-``DummyVecEnv``'s, so env ``i`` of a ``ShardedVecEnv`` behaves exactly as env ``i`` of a
-``DummyVecEnv`` over the same env functions (``tests/agents/test_vec.py``).
+``DummyVecEnv``'s (:class:`LeanDummyVecEnv`, which skips its deep copy of the infos), so
+env ``i`` of a ``ShardedVecEnv`` behaves exactly as env ``i`` of a ``DummyVecEnv`` over the
+same env functions (``tests/agents/test_vec.py``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv
 from stable_baselines3.common.vec_env.base_vec_env import (
     CloudpickleWrapper,
     VecEnv,
@@ -53,11 +55,35 @@ def _serve(venv: Any, cmd: str, data: Any) -> Any:
     raise NotImplementedError(f"ShardedVecEnv worker: unknown command '{cmd}'")
 
 
-def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper) -> None:
-    from stable_baselines3.common.vec_env import DummyVecEnv
+class LeanDummyVecEnv(DummyVecEnv):
+    """SB3's ``DummyVecEnv`` without the deep copy of the step's info dicts.
 
+    ``DummyVecEnv.step_wait`` returns ``deepcopy(self.buf_infos)``, which guards its buffer
+    against a caller that edits the dicts. Every env here returns a new info dict each step
+    and the buffer entry is replaced on the next step, so a copy of the list is enough; the
+    deep copy of 16 nested dicts was 6-7 % of a ``ppo_none`` rollout step. Everything else
+    (auto-reset, ``terminal_observation``, seeding) is ``DummyVecEnv``'s.
+    """
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """``DummyVecEnv.step_wait`` with ``list(self.buf_infos)`` for its deep copy."""
+        for i in range(self.num_envs):
+            obs, self.buf_rews[i], terminated, truncated, info = self.envs[i].step(
+                self.actions[i])
+            self.buf_infos[i] = info
+            self.buf_dones[i] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[i] = self.envs[i].reset()
+            self._save_obs(i, obs)
+        return (self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones),
+                list(self.buf_infos))
+
+
+def _worker(remote: Any, parent: Any, fns: CloudpickleWrapper) -> None:
     parent.close()
-    venv = DummyVecEnv(fns.var)
+    venv = LeanDummyVecEnv(fns.var)
     try:
         while True:
             cmd, data = remote.recv()

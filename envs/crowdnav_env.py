@@ -35,6 +35,16 @@ from .world import PedMotion, World
 _FAR = 1.0e6  # [m] stand-in position of absent pedestrians in distance computations
 
 
+def _sq_dist(xy: np.ndarray, p: np.ndarray | tuple[float, float]) -> np.ndarray:
+    """Squared distances of the points ``xy`` (n, 2) to ``p``, x and y apart.
+
+    The same numbers as ``((xy - p) ** 2).sum(1)``, without numpy's slow loop over a
+    trailing axis of 2.
+    """
+    dx, dy = xy[:, 0] - p[0], xy[:, 1] - p[1]
+    return dx * dx + dy * dy
+
+
 @dataclass(frozen=True)
 class Scene:
     """The state a non-learned planner needs (``env.unwrapped.scene()``).
@@ -369,9 +379,10 @@ class CrowdNavForumEnv(gym.Env):
             a = a.reshape(-1)
             if a.shape != (2,):
                 raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
-        if not np.all(np.isfinite(a)):
+        x, y = float(a[0]), float(a[1])  # two floats: math is cheaper than numpy here
+        if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        return np.clip(a, -1.0, 1.0)
+        return np.array((min(max(x, -1.0), 1.0), min(max(y, -1.0), 1.0)))
 
     def _command(self, a: np.ndarray) -> tuple[float, float]:
         """Robot velocity [m/s] for one physics step (updates the unicycle heading)."""
@@ -424,18 +435,17 @@ class CrowdNavForumEnv(gym.Env):
         return collision_info(self.scene(), self._touched, self._episode.start_rel, self.dt)
 
     def _nearest_gap(self, t: int, p: np.ndarray | tuple[float, float]) -> float:
-        d = self._pos_far[t] - p
-        if d.shape[0] == 0:
+        row = self._pos_far[t]
+        if row.shape[0] == 0:
             return math.inf
-        return float(np.sqrt((d * d).sum(1).min())) - self.r_robot - self.r_ped
+        return math.sqrt(float(_sq_dist(row, p).min())) - self.r_robot - self.r_ped
 
     def _observe(self) -> dict[str, np.ndarray]:
         ep = self._episode
         assert ep is not None
         p = self.world.robot_pos
         t_obs = self.t - self.t % self.frame_skip
-        d = self._pos_far[self.t] - p
-        d2 = (d * d).sum(1)
+        d2 = _sq_dist(self._pos_far[self.t], p)
         k = int(self.config["observation"]["k_nearest"])
         order = np.argsort(d2, kind="stable")[:k]
         near = order[d2[order] < _FAR]

@@ -141,6 +141,7 @@ class World:
             self.space.remove(self.robot, *self.robot.shapes)
         self.robot = pymunk.Body(mass=80.0, moment=float("inf"))
         self.robot.position = pos
+        self._xy = (float(self.robot.position.x), float(self.robot.position.y))
         shape = pymunk.Circle(self.robot, self.robot_radius)
         shape.collision_type = ROBOT
         self.space.add(self.robot, shape)
@@ -158,14 +159,16 @@ class World:
     @property
     def robot_pos(self) -> np.ndarray:
         """Robot position [m], shape (2,)."""
-        p = self.robot.position
-        return np.array((p.x, p.y))
+        return np.array(self._xy)
 
     @property
     def robot_xy(self) -> tuple[float, float]:
-        """Robot position [m] as floats."""
-        p = self.robot.position
-        return (p.x, p.y)
+        """Robot position [m] as floats.
+
+        Read from pymunk once per physics step and kept: the env reads it several times a
+        step, and each read of ``Body.position`` builds a Vec2d through the C binding.
+        """
+        return self._xy
 
     def step(self, robot_vel: tuple[float, float], peds: PedMotion, t: int) -> Contacts:
         """Advance one physics step.
@@ -182,19 +185,20 @@ class World:
         self._sync_peds(robot_vel, peds, t)
         self.robot.velocity = robot_vel
         self.space.step(self.dt)
+        p = self.robot.position
+        self._xy = (p.x, p.y)
         self._keep_on_floor()
         return self.contacts
 
     def _sync_peds(self, robot_vel: tuple[float, float], peds: PedMotion, t: int) -> None:
         """Move the pedestrians that can touch the robot this step into pool bodies."""
-        p = self.robot.position
-        d = peds.start[t] - (p.x, p.y)
+        start, vel = peds.start[t], peds.vel[t]
+        dx, dy = start[:, 0] - self._xy[0], start[:, 1] - self._xy[1]  # x and y apart: faster
         reach = self.robot_radius + self.ped_radius + 0.05
         reach += math.hypot(robot_vel[0], robot_vel[1]) * self.dt
-        near = np.flatnonzero(np.sqrt((d * d).sum(1)) - peds.disp[t] < reach).tolist()
+        near = np.flatnonzero(np.sqrt(dx * dx + dy * dy) - peds.disp[t] < reach).tolist()
         if len(near) > len(self._pool):
             self._grow_pool(len(near))
-        start, vel = peds.start[t], peds.vel[t]
         for slot, body in enumerate(self._pool):
             if slot < len(near):
                 i = near[slot]
@@ -216,10 +220,11 @@ class World:
         """
         if not self.contacts.wall:
             return
-        p = self.robot.position
-        x = min(max(p.x, self._lo[0]), self._hi[0])
-        y = min(max(p.y, self._lo[1]), self._hi[1])
-        if (x, y) == (p.x, p.y):
+        px, py = self._xy
+        x = min(max(px, self._lo[0]), self._hi[0])
+        y = min(max(py, self._lo[1]), self._hi[1])
+        if (x, y) == (px, py):
             return
         self.robot.position = (x, y)
+        self._xy = (x, y)
         self.space.reindex_shapes_for_body(self.robot)

@@ -7,7 +7,7 @@ from functools import partial
 import numpy as np
 import pytest
 from crowdnav_mif.agents.rollout import make_env
-from crowdnav_mif.agents.vec import ShardedVecEnv
+from crowdnav_mif.agents.vec import LeanDummyVecEnv, ShardedVecEnv
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 from standin_env import STANDIN
@@ -53,6 +53,29 @@ def test_sharded_equals_dummy_step_for_step(standin_path) -> None:
         assert got.has_attr("cfg") and not got.has_attr("no_such_attribute")
         got.set_attr("v_max", 0.5, indices=[1, 3])
         assert got.get_attr("v_max") == [1.2, 0.5, 1.2, 0.5, 1.2]
+    finally:
+        ref.close()
+        got.close()
+
+
+def test_lean_dummy_equals_dummy_infos_included(standin_path) -> None:
+    """Without the deep copy: the same observations, rewards, dones and whole info dicts."""
+    ref = make_vec_env(FN, n_envs=3, seed=5, vec_env_cls=DummyVecEnv)
+    got = make_vec_env(FN, n_envs=3, seed=5, vec_env_cls=LeanDummyVecEnv)
+    rng = np.random.default_rng(1)
+    try:
+        _same(ref.reset(), got.reset())
+        ends = 0
+        for _ in range(60):
+            a = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+            (o1, r1, d1, i1), (o2, r2, d2, i2) = ref.step(a), got.step(a)
+            _same((o1, r1, d1), (o2, r2, d2))
+            assert i2 is not got.buf_infos  # a new list: the next step cannot rewrite it
+            for x, y in zip(i1, i2, strict=True):
+                _same({k: v for k, v in x.items() if k != "episode"},
+                      {k: v for k, v in y.items() if k != "episode"})
+            ends += int(d1.sum())
+        assert ends > 0  # auto-reset and terminal_observation were exercised
     finally:
         ref.close()
         got.close()

@@ -69,16 +69,21 @@ def main() -> None:
     subprocess.run([sys.executable, "-m", "crowdnav_mif", "compare", str(args.out),
                     "--reference", args.reference],
                    check=True)
-    fault = {}
-    for r in rows:
-        fault.setdefault(r["policy"], {})[r["seed"]] = r["at_fault"] == "True"
+    fault: dict[str, dict[tuple[str, str], bool]] = {}
+    for r in rows:  # a row pooled over training seeds holds one episode per (seed, episode)
+        key = (r.get("train_seed") or "", r["seed"])
+        fault.setdefault(r["policy"], {})[key] = r["at_fault"] == "True"
     ref = fault[args.reference]
+
+    def ref_of(key: tuple[str, str]) -> bool:  # the same training seed, else the one row
+        return ref[key] if key in ref else ref[("", key[1])]
+
     print(f"\nat-fault collisions against '{args.reference}' ({sum(ref.values())} episodes):")
     for policy, f in fault.items():
         if policy == args.reference:
             continue
-        only = sum(f[s] and not ref[s] for s in f)
-        other = sum(ref[s] and not f[s] for s in f)
+        only = sum(f[k] and not ref_of(k) for k in f)
+        other = sum(ref_of(k) and not f[k] for k in f)
         print(f"  {policy}: {sum(f.values())} at fault; only this {only} / only reference "
               f"{other}, p = {mcnemar_p(only, other):.3g}")
 

@@ -10,8 +10,8 @@ entries): the largest single cost of their training steps. One fused loop with n
 maintained JIT compiler, already installed with pysocialforce) reads each distance once and
 writes two (C, M) results.
 
-The results are bit for bit those of the numpy expressions (:func:`contact_terms_numpy`,
-kept as the reference; ``tests/agents/test_contact_kernel.py`` compares them): the same
+The results are bit for bit those of the numpy expressions it replaced (kept as the
+reference in ``tests/agents/test_contact_kernel.py``, which compares the two): the same
 float32 operations in the same order (no fast-math, so no fused multiply-adds), numpy's
 pairwise summation order for the float32 sum over the plan times (8 accumulators, which
 numpy uses for up to 128 terms), and the exponential and the weighted sums over
@@ -149,24 +149,3 @@ def contact_terms(
     _contact_loop(px, py, qx, qy, arrived, times, contact, margin, slope, skip, first, prox)
     return first, prox
 
-
-def contact_terms_numpy(
-    px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray, arrived: np.ndarray,
-    times: np.ndarray, contact: np.float32, margin: np.float32, slope: np.float32,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contact_terms` as numpy array expressions (the reference; same arguments)."""
-    gap = px[:, None] - qx[None]  # (C, M, J)
-    dy = py[:, None] - qy[None]
-    np.multiply(gap, gap, out=gap)
-    np.multiply(dy, dy, out=dy)
-    gap += dy
-    np.sqrt(gap, out=gap)
-    gap -= contact
-    hit = gap < margin
-    hit &= ~arrived[:, None]
-    idx = np.argmax(hit, -1)
-    first = np.where(np.take_along_axis(hit, idx[..., None], -1)[..., 0], times[idx], np.inf)
-    np.multiply(gap, slope, out=dy)
-    dy += np.float32(1.0)
-    np.maximum(dy, np.float32(0.0), out=dy)
-    return first, dy.sum(-1)

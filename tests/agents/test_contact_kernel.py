@@ -4,7 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from crowdnav_mif.agents.contact_kernel import contact_terms, contact_terms_numpy
+from crowdnav_mif.agents.contact_kernel import contact_terms
+
+
+def contact_terms_numpy(
+    px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray, arrived: np.ndarray,
+    times: np.ndarray, contact: np.float32, margin: np.float32, slope: np.float32,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``contact_terms`` as the numpy array expressions the planner used before (reference)."""
+    gap = px[:, None] - qx[None]  # (C, M, J)
+    dy = py[:, None] - qy[None]
+    np.multiply(gap, gap, out=gap)
+    np.multiply(dy, dy, out=dy)
+    gap += dy
+    np.sqrt(gap, out=gap)
+    gap -= contact
+    hit = gap < margin
+    hit &= ~arrived[:, None]
+    idx = np.argmax(hit, -1)
+    first = np.where(np.take_along_axis(hit, idx[..., None], -1)[..., 0], times[idx], np.inf)
+    np.multiply(gap, slope, out=dy)
+    dy += np.float32(1.0)
+    np.maximum(dy, np.float32(0.0), out=dy)
+    return first, dy.sum(-1)
 
 
 def _inputs(rng: np.random.Generator, n_c: int, n_m: int, n_j: int, spread: float):

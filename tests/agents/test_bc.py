@@ -186,7 +186,8 @@ def test_bc_config_errors_name_the_key() -> None:
         load_agent_config("ppo_cv", overrides={"bc": {"episodez": 3}})
     with pytest.raises(ConfigError, match="'bc.epochs' must be an integer >= 1"):
         load_agent_config("ppo_cv", overrides={"bc": {"epochs": 0}})
-    with pytest.raises(ConfigError, match="'bc.expert' must be 'forecast' or 'truth'"):
+    with pytest.raises(ConfigError,
+                       match="'bc.expert' must be 'forecast' or 'truth', got 'oracle'"):
         load_agent_config("ppo_cv", overrides={"bc": {"expert": "oracle"}})
     with pytest.raises(ConfigError, match="'curriculum.densities' must be a list"):
         load_agent_config("ppo_cv", overrides={"curriculum": {"densities": [3, 0]}})

@@ -138,11 +138,18 @@ def model_label(cfg: Mapping[str, Any], observation: str, timesteps: int | None 
     if entry.forecasts and "prediction_intrusion" in rewards \
             and float(rewards["prediction_intrusion"]) == 0.0:
         tail = ", no prediction reward"  # the reward ablation: the term set to 0 explicitly
-    if cfg.get("bc") and cfg["bc"].get("expert", "forecast") == "truth":
+    if cfg.get("bc") and cfg["bc"].get("expert", _bc_default("expert")) == "truth":
         tail += ", truth teacher"
     if cfg.get("privileged_critic") is not None and (timesteps is None or timesteps > 0):
         tail += ", privileged critic"  # (a step-0 clone has had no update from that critic)
     return f"{head} + {observation}{tail}"
+
+
+def _bc_default(key: str) -> Any:
+    """A default of the ``bc`` entry (:data:`agents.bc.BC_DEFAULTS`)."""
+    from crowdnav_mif.agents.bc import BC_DEFAULTS
+
+    return BC_DEFAULTS[key]
 
 
 def model_cell(

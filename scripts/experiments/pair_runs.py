@@ -75,15 +75,26 @@ def main() -> None:
         fault.setdefault(r["policy"], {})[key] = r["at_fault"] == "True"
     ref = fault[args.reference]
 
-    def ref_of(key: tuple[str, str]) -> bool:  # the same training seed, else the one row
-        return ref[key] if key in ref else ref[("", key[1])]
+    def ref_of(key: tuple[str, str]) -> list[bool]:
+        """The reference's verdicts paired with ``key``.
+
+        The same training seed, else the reference's one row, else (a row without training
+        seeds against a pooled reference) the reference's episode of every training seed, as
+        ``compare`` pairs success.
+        """
+        if key in ref:
+            return [ref[key]]
+        if ("", key[1]) in ref:
+            return [ref[("", key[1])]]
+        return [v for k, v in ref.items() if k[1] == key[1]] if key[0] == "" else []
 
     print(f"\nat-fault collisions against '{args.reference}' ({sum(ref.values())} episodes):")
     for policy, f in fault.items():
         if policy == args.reference:
             continue
-        only = sum(f[k] and not ref_of(k) for k in f)
-        other = sum(ref_of(k) and not f[k] for k in f)
+        pairs = [(f[k], r) for k in f for r in ref_of(k)]
+        only = sum(a and not b for a, b in pairs)
+        other = sum(b and not a for a, b in pairs)
         print(f"  {policy}: {sum(f.values())} at fault; only this {only} / only reference "
               f"{other}, p = {mcnemar_p(only, other):.3g}")
 

@@ -74,6 +74,9 @@ def main() -> None:
         key = (r.get("train_seed") or "", r["seed"])
         fault.setdefault(r["policy"], {})[key] = r["at_fault"] == "True"
     ref = fault[args.reference]
+    ref_by_episode: dict[str, list[bool]] = {}
+    for (_, episode), v in ref.items():
+        ref_by_episode.setdefault(episode, []).append(v)
 
     def ref_of(key: tuple[str, str]) -> list[bool]:
         """The reference's verdicts paired with ``key``.
@@ -86,7 +89,7 @@ def main() -> None:
             return [ref[key]]
         if ("", key[1]) in ref:
             return [ref[("", key[1])]]
-        return [v for k, v in ref.items() if k[1] == key[1]] if key[0] == "" else []
+        return ref_by_episode.get(key[1], []) if key[0] == "" else []
 
     print(f"\nat-fault collisions against '{args.reference}' ({sum(ref.values())} episodes):")
     for policy, f in fault.items():

@@ -33,6 +33,7 @@ from crowdnav_mif.agents.benchmark import (
     split_cell,
     write_outputs,
 )
+from crowdnav_mif.agents.train import checkpoints as train_checkpoints
 
 from crowdnav_mif.io import atomic_write, markdown_table
 
@@ -47,8 +48,7 @@ def checkpoints(run: Path, from_steps: int, every: int) -> list[tuple[int, Path]
         from_steps: the first step count considered.
         every: the least gap in steps between two kept checkpoints (0: keep all).
     """
-    found = sorted((int(m.group(1)), p) for p in (run / "checkpoints").glob("ckpt_*_steps.zip")
-                   if (m := CKPT.search(p.name)))
+    found = [(int(CKPT.search(p.name).group(1)), p) for p in reversed(train_checkpoints(run))]
     if not found:
         sys.exit(f"{run}: no checkpoints/ckpt_<steps>_steps.zip")
     kept: list[tuple[int, Path]] = []
